@@ -1,0 +1,61 @@
+# The seed paper's section II model (a rigid base with three identical flexible links, planar)
+# with physically consistent parameters. Every key carries its SI unit in its name.
+# Load with load_config("three_link").
+#
+# Design target: the first flexible mode of the arm with the base and the joints locked lies
+# between 0.5 Hz and 5 Hz, i.e. low enough to interact with the capture manoeuvre and the
+# joint controllers, as for real lightweight space arms.
+name: three_link
+description: >-
+  Section II model of the seed paper with three 1 m aluminium-tube links (E = 70 GPa),
+  a 100 kg / 1 m cube base with the uniform-cube inertia, actuator and gripper masses at the
+  link tips and light stiffness-proportional damping.
+
+robot:
+  base:
+    mass_kg: 100.0
+    inertia_kgm2: 16.666666666666668   # uniform cube: m (a^2 + b^2) / 12 = 100 * 2 / 12
+    size_m: [1.0, 1.0, 1.0]
+    joint1_mount_m: [0.5, 0.0]         # centre of the +x face of the 1 m cube
+
+  # Aluminium tube: outer diameter do = 0.030 m, wall t = 0.0015 m, di = do - 2 t = 0.027 m,
+  # E = 70 GPa, rho = 2700 kg/m^3:
+  #   A = pi (do^2 - di^2) / 4 = 1.3430309e-4 m^2
+  #   I = pi (do^4 - di^4) / 64 = 1.3673733e-8 m^4  ->  EI = 957.16 N m^2, EA = 9.4012e6 N
+  #   mass_per_length = rho A = 2700 * 1.3430309e-4 = 0.36261833 kg/m
+  # Tip bodies: joint-2 actuator 2.0 kg, joint-3 actuator 1.5 kg, gripper 1.0 kg, with rotary
+  # inertias of compact bodies a few cm across.
+  links:
+    - length_m: 1.0
+      mass_per_length_kg_m: 0.36261833204060195
+      youngs_modulus_Pa: 70.0e9
+      cross_section: {shape: tube, outer_diameter_m: 0.030, wall_thickness_m: 0.0015}
+      tip_mass_kg: 2.0             # joint-2 actuator
+      tip_inertia_kgm2: 0.004
+      n_elements: 1
+    - length_m: 1.0
+      mass_per_length_kg_m: 0.36261833204060195
+      youngs_modulus_Pa: 70.0e9
+      cross_section: {shape: tube, outer_diameter_m: 0.030, wall_thickness_m: 0.0015}
+      tip_mass_kg: 1.5             # joint-3 actuator
+      tip_inertia_kgm2: 0.003
+      n_elements: 1
+    - length_m: 1.0
+      mass_per_length_kg_m: 0.36261833204060195
+      youngs_modulus_Pa: 70.0e9
+      cross_section: {shape: tube, outer_diameter_m: 0.030, wall_thickness_m: 0.0015}
+      tip_mass_kg: 1.0             # gripper
+      tip_inertia_kgm2: 0.002
+      n_elements: 1
+
+  geometric_stiffening: true
+  # Stiffness-proportional (Rayleigh beta) damping D = beta K gives a modal damping ratio
+  # zeta = beta omega / 2 that grows with frequency. With beta = 0.002 s (the choice):
+  # at omega = 2 pi * 1.2 Hz, zeta = 0.002 * 7.54 / 2 = 0.0075 (0.75 %), light structural
+  # damping for the first mode, while the stiff higher modes are damped more strongly.
+  stiffness_damping_s: 0.002
+  initial_joint_angles_rad: [0.6, -1.2, 0.9]
+
+simulation:
+  dt_s: 0.001
+  t_final_s: 5.0

@@ -1,0 +1,748 @@
+"""Typed, validated configuration for FlexCapture.
+
+A configuration is a YAML file (or a plain ``dict`` of the same structure) that is turned into a
+tree of frozen dataclasses::
+
+    from flexcapture_env.config import load_config
+
+    cfg = load_config("paper_2link")              # packaged config, by name
+    cfg = load_config("my_robot.yaml")            # any file, by path
+    cfg = load_config({"name": "x", "robot": {...}})
+    cfg = load_config("three_link", overrides={"robot": {"geometric_stiffening": False}})
+
+The schema *is* the dataclasses below. Every field is declared with :func:`param`, which attaches
+a doc string, an SI unit and an optional constraint (``"positive"``, ``"nonnegative"``, ...). One
+recursive function (:func:`_coerce`) checks a value against a type annotation (numbers, bools,
+strings, fixed or variable length tuples, optional values, nested dataclasses, tuples of
+dataclasses), so adding a section is: write a ``@dataclass(frozen=True)`` subclass of
+:class:`Section` whose fields use :func:`param`, then add one field to :class:`Config`.
+
+Validation runs in ``__post_init__`` as well, so ``dataclasses.replace`` (used to build
+model-error variants) cannot produce an invalid configuration either.
+
+Every error is a :class:`ConfigError` whose message names the offending field by its dotted path
+and the source, e.g.::
+
+    paper_2link.yaml: robot.links[0].tip_mass_kg = -1.0: must be >= 0 (kg)
+    <dict>: robot.base.masss_kg: unknown key; valid keys: mass_kg, inertia_kgm2, ...
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import functools
+import importlib.resources
+import math
+import numbers
+import os
+import re
+import types
+import typing
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any, Union
+
+import numpy as np
+import yaml
+
+__all__ = [
+    "BaseConfig",
+    "Config",
+    "ConfigError",
+    "CrossSection",
+    "LinkConfig",
+    "RobotConfig",
+    "Section",
+    "SimulationConfig",
+    "available_configs",
+    "load_config",
+    "param",
+]
+
+#: Source label used for configurations built from a plain ``dict``.
+DICT_SOURCE = "<dict>"
+#: File suffixes that make a string argument of :func:`load_config` a path.
+YAML_SUFFIXES = (".yaml", ".yml")
+#: Import path of the package that holds the shipped YAML files (see pyproject.toml).
+CONFIG_PACKAGE = "flexcapture_env.configs"
+#: Fallback directory of the shipped YAML files when running from a source checkout.
+SOURCE_TREE_CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+
+
+# --------------------------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------------------------
+class ConfigError(ValueError):
+    """An invalid configuration.
+
+    :param detail: what is wrong, e.g. ``" = -1.0: must be >= 0 (kg)"`` or ``": unknown key ..."``
+        (it is appended directly to the path, so it starts with ``" = "`` or ``": "``).
+    :param path: dotted path of the offending field, e.g. ``"robot.links[0].tip_mass_kg"``;
+        empty for errors about the whole document.
+    :param source: file path or ``"<dict>"``; empty while the error travels up the tree.
+    """
+
+    def __init__(self, detail: str, path: str = "", source: str = "") -> None:
+        self.detail = detail
+        self.path = path
+        self.source = source
+        super().__init__(self._format())
+
+    def _format(self) -> str:
+        detail = self.detail if self.path else self.detail.removeprefix(": ")
+        body = f"{self.path}{detail}"
+        return f"{self.source}: {body}" if self.source else body
+
+    def under(self, parent: str) -> ConfigError:
+        """Return a copy whose path is prefixed by ``parent`` (a dotted path, may be empty)."""
+        if not parent:
+            return self
+        if not self.path:
+            path = parent
+        elif self.path.startswith("["):
+            path = f"{parent}{self.path}"
+        else:
+            path = f"{parent}.{self.path}"
+        return ConfigError(self.detail, path, self.source)
+
+    def from_source(self, source: str) -> ConfigError:
+        """Return a copy that names ``source`` (file path or ``"<dict>"``)."""
+        return ConfigError(self.detail, self.path, source)
+
+
+# --------------------------------------------------------------------------------------------
+# Field metadata
+# --------------------------------------------------------------------------------------------
+#: Named constraints on scalar values: name -> (predicate, requirement shown in errors).
+#: For tuples the constraint applies to every element.
+CONSTRAINTS: dict[str, tuple[Callable[[Any], bool], str]] = {
+    "positive": (lambda v: v > 0, "must be > 0"),
+    "nonnegative": (lambda v: v >= 0, "must be >= 0"),
+    "nonempty": (lambda v: len(v.strip()) > 0, "must not be empty"),
+}
+
+_META_KEY = "flexcapture"
+
+
+@dataclasses.dataclass(frozen=True)
+class FieldSpec:
+    """Schema metadata of one config field.
+
+    :param doc: one-line description.
+    :param unit: SI unit (``""`` for dimensionless, flags and names).
+    :param constraint: key of :data:`CONSTRAINTS`, or ``None``.
+    :param choices: allowed values (for strings), or ``None``.
+    :param min_len: minimum number of elements of a variable length tuple.
+    :param internal: not part of the file format (not read from, nor written to, a dict).
+    """
+
+    doc: str
+    unit: str = ""
+    constraint: str | None = None
+    choices: tuple[Any, ...] | None = None
+    min_len: int = 0
+    internal: bool = False
+
+
+def param(
+    doc: str,
+    unit: str = "",
+    constraint: str | None = None,
+    *,
+    choices: tuple[Any, ...] | None = None,
+    min_len: int = 0,
+    default: Any = dataclasses.MISSING,
+    default_factory: Any = dataclasses.MISSING,
+    internal: bool = False,
+    compare: bool = True,
+) -> Any:
+    """Declare a config field (a :func:`dataclasses.field` carrying a :class:`FieldSpec`).
+
+    A field without ``default``/``default_factory`` is a required key.
+    """
+    if constraint is not None and constraint not in CONSTRAINTS:
+        raise ValueError(f"unknown constraint {constraint!r}; known: {', '.join(CONSTRAINTS)}")
+    spec = FieldSpec(doc, unit, constraint, choices, min_len, internal)
+    return dataclasses.field(
+        default=default,
+        default_factory=default_factory,
+        compare=compare,
+        metadata={_META_KEY: spec},
+    )
+
+
+def _spec(field: dataclasses.Field) -> FieldSpec:
+    return field.metadata.get(_META_KEY, FieldSpec(doc=""))
+
+
+def _schema_fields(cls: type) -> tuple[dataclasses.Field, ...]:
+    """Fields of a section that belong to the file format (internal ones excluded)."""
+    return tuple(f for f in dataclasses.fields(cls) if not _spec(f).internal)
+
+
+def _has_default(field: dataclasses.Field) -> bool:
+    return (
+        field.default is not dataclasses.MISSING
+        or field.default_factory is not dataclasses.MISSING
+    )
+
+
+@functools.lru_cache(maxsize=None)
+def _type_hints(cls: type) -> dict[str, Any]:
+    return typing.get_type_hints(cls)
+
+
+# --------------------------------------------------------------------------------------------
+# The generic validator
+# --------------------------------------------------------------------------------------------
+def _show(value: Any) -> str:
+    """Short representation of a value for error messages (tuples shown as YAML lists)."""
+    if isinstance(value, (tuple, np.ndarray)):
+        value = list(value)
+    text = repr(value)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _unit_suffix(spec: FieldSpec) -> str:
+    return f" ({spec.unit})" if spec.unit else ""
+
+
+def _is_bool(value: Any) -> bool:
+    return isinstance(value, (bool, np.bool_))
+
+
+def _is_sequence(value: Any) -> bool:
+    return isinstance(value, (list, tuple)) or (isinstance(value, np.ndarray) and value.ndim == 1)
+
+
+def _type_error(value: Any, expected: str) -> ConfigError:
+    return ConfigError(f" = {_show(value)}: expected {expected}, got {type(value).__name__}")
+
+
+def _coerce_scalar(value: Any, tp: type, spec: FieldSpec) -> Any:
+    """Check a scalar against ``tp`` (float, int, bool, str) and its constraint; normalise it."""
+    if tp is float:
+        if _is_bool(value) or not isinstance(value, numbers.Real):
+            raise _type_error(value, "a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f" = {_show(value)}: must be finite{_unit_suffix(spec)}")
+    elif tp is int:
+        if _is_bool(value) or not isinstance(value, numbers.Integral):
+            raise _type_error(value, "an integer")
+        value = int(value)
+    elif tp is bool:
+        if not _is_bool(value):
+            raise _type_error(value, "true or false")
+        value = bool(value)
+    elif tp is str:
+        if not isinstance(value, str):
+            raise _type_error(value, "a string")
+    else:  # pragma: no cover - a schema bug, not a user error
+        raise TypeError(f"unsupported config field type {tp!r}")
+    if spec.choices is not None and value not in spec.choices:
+        allowed = ", ".join(repr(c) for c in spec.choices)
+        raise ConfigError(f" = {_show(value)}: must be one of {allowed}")
+    if spec.constraint is not None:
+        predicate, requirement = CONSTRAINTS[spec.constraint]
+        if not predicate(value):
+            raise ConfigError(f" = {_show(value)}: {requirement}{_unit_suffix(spec)}")
+    return value
+
+
+def _coerce_tuple(value: Any, args: tuple[Any, ...], spec: FieldSpec) -> tuple[Any, ...]:
+    """Check a list/tuple against ``tuple[X, ...]`` or ``tuple[X, Y, Z]``; return a tuple."""
+    if not _is_sequence(value):
+        raise _type_error(value, "a list")
+    variable = len(args) == 2 and args[1] is Ellipsis
+    if variable:
+        element_types = (args[0],) * len(value)
+        if len(value) < spec.min_len:
+            raise ConfigError(f" = {_show(value)}: expected at least {spec.min_len} value(s)")
+    else:
+        element_types = args
+        if len(value) != len(args):
+            raise ConfigError(f" = {_show(value)}: expected {len(args)} values, got {len(value)}")
+    items = []
+    for index, (item, item_type) in enumerate(zip(value, element_types)):
+        try:
+            items.append(_coerce(item, item_type, spec))
+        except ConfigError as err:
+            raise err.under(f"[{index}]") from None
+    return tuple(items)
+
+
+def _coerce(value: Any, tp: Any, spec: FieldSpec) -> Any:
+    """Check ``value`` against the annotation ``tp`` and return the normalised value.
+
+    Supported annotations: ``float`` (ints accepted, bools and strings rejected, finite only),
+    ``int``, ``bool``, ``str``, ``X | None``, ``tuple[X, ...]``, ``tuple[X, Y, ...fixed]`` and
+    :class:`Section` dataclasses (from a mapping or an instance), arbitrarily nested.
+    Raises :class:`ConfigError` with a path relative to ``value``.
+    """
+    origin = typing.get_origin(tp)
+    if origin in (Union, types.UnionType):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        (inner,) = [a for a in args if a is not type(None)]
+        return _coerce(value, inner, spec)
+    if origin is tuple:
+        return _coerce_tuple(value, typing.get_args(tp), spec)
+    if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):
+            return value
+        if isinstance(value, Mapping):
+            return _build_section(tp, value)
+        raise _type_error(value, f"a mapping ({tp.__name__})")
+    return _coerce_scalar(value, tp, spec)
+
+
+def _check_keys(cls: type, data: Mapping[str, Any]) -> None:
+    """Reject unknown keys (listing the valid ones) and report missing required keys."""
+    valid = cls.valid_keys(data)
+    for key in data:
+        if key not in valid:
+            hint = ""
+            if isinstance(key, str):
+                close = difflib.get_close_matches(key, valid, n=1)
+                hint = f"; did you mean {close[0]!r}?" if close else ""
+            name = key if isinstance(key, str) else repr(key)
+            raise ConfigError(f": unknown key; valid keys: {', '.join(valid)}{hint}", str(name))
+    for field in _schema_fields(cls):
+        if field.name not in data and not _has_default(field):
+            spec = _spec(field)
+            unit = f", {spec.unit}" if spec.unit else ""
+            raise ConfigError(f": missing required key ({spec.doc}{unit})", field.name)
+
+
+def _build_section(cls: type, data: Mapping[str, Any]) -> Any:
+    """Build the dataclass ``cls`` from a mapping, validating keys, types and constraints."""
+    _check_keys(cls, data)
+    hints = _type_hints(cls)
+    kwargs: dict[str, Any] = {}
+    for field in _schema_fields(cls):
+        if field.name in data:
+            try:
+                kwargs[field.name] = _coerce(data[field.name], hints[field.name], _spec(field))
+            except ConfigError as err:
+                raise err.under(field.name) from None
+    return cls(**kwargs)
+
+
+def _to_plain(value: Any) -> Any:
+    """Convert a section tree into plain dicts/lists/scalars (the inverse of loading)."""
+    if isinstance(value, Section):
+        return value.to_dict()
+    if isinstance(value, (tuple, list)):
+        return [_to_plain(v) for v in value]
+    return value
+
+
+class Section:
+    """Mixin for config dataclasses: validation in ``__post_init__`` and ``to_dict``.
+
+    Subclasses are ``@dataclass(frozen=True)`` whose fields are declared with :func:`param`.
+    Cross-field checks go in :meth:`_check` (raise :class:`ConfigError` with the field name as
+    path); :meth:`valid_keys` may be overridden when the valid keys depend on the data.
+    """
+
+    def __post_init__(self) -> None:
+        hints = _type_hints(type(self))
+        for field in dataclasses.fields(self):
+            if _spec(field).internal:
+                continue
+            try:
+                value = _coerce(getattr(self, field.name), hints[field.name], _spec(field))
+            except ConfigError as err:
+                raise err.under(field.name) from None
+            object.__setattr__(self, field.name, value)
+        self._check()
+
+    def _check(self) -> None:
+        """Cross-field checks and derived values; override in subclasses."""
+
+    @classmethod
+    def valid_keys(cls, data: Mapping[str, Any]) -> tuple[str, ...]:
+        """Keys allowed in a mapping for this section (``data`` is the mapping being read)."""
+        del data
+        return tuple(f.name for f in _schema_fields(cls))
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain ``dict`` (lists, not tuples) that :func:`load_config` reads back to ``self``.
+
+        Optional fields left at ``None`` are omitted.
+        """
+        current = {f.name: getattr(self, f.name) for f in _schema_fields(type(self))}
+        valid = self.valid_keys(current)
+        out: dict[str, Any] = {}
+        for field in _schema_fields(type(self)):
+            value = current[field.name]
+            if field.name not in valid or (value is None and field.default is None):
+                continue
+            out[field.name] = _to_plain(value)
+        return out
+
+
+# --------------------------------------------------------------------------------------------
+# The schema
+# --------------------------------------------------------------------------------------------
+#: Input keys of each cross-section shape.
+CROSS_SECTION_INPUTS: dict[str, tuple[str, ...]] = {
+    "solid_circle": ("diameter_m",),
+    "tube": ("outer_diameter_m", "wall_thickness_m"),
+    "custom": ("area_m2", "second_moment_m4"),
+}
+
+
+@dataclasses.dataclass(frozen=True)
+class CrossSection(Section):
+    """Cross-section of a beam link.
+
+    ``shape`` selects the inputs: ``solid_circle`` -> ``diameter_m``; ``tube`` ->
+    ``outer_diameter_m`` and ``wall_thickness_m``; ``custom`` -> ``area_m2`` and
+    ``second_moment_m4``. :attr:`area_m2` and :attr:`second_moment_m4` are always available:
+    for the circular shapes they are derived (any value passed for them is recomputed), for
+    ``custom`` they are the inputs.
+    """
+
+    shape: str = param("cross-section shape", choices=tuple(CROSS_SECTION_INPUTS))
+    diameter_m: float | None = param("solid circle diameter", "m", "positive", default=None)
+    outer_diameter_m: float | None = param("tube outer diameter", "m", "positive", default=None)
+    wall_thickness_m: float | None = param("tube wall thickness", "m", "positive", default=None)
+    area_m2: float | None = param("cross-section area", "m^2", "positive", default=None)
+    second_moment_m4: float | None = param(
+        "second moment of area about the bending axis", "m^4", "positive", default=None
+    )
+
+    @classmethod
+    def valid_keys(cls, data: Mapping[str, Any]) -> tuple[str, ...]:
+        """``shape`` plus the inputs of the given shape (all keys if the shape is unknown)."""
+        shape = data.get("shape")
+        if isinstance(shape, str) and shape in CROSS_SECTION_INPUTS:
+            return ("shape", *CROSS_SECTION_INPUTS[shape])
+        return super().valid_keys(data)
+
+    @property
+    def inner_diameter_m(self) -> float | None:
+        """Tube inner diameter (m), ``None`` for other shapes."""
+        if self.shape != "tube":
+            return None
+        return self.outer_diameter_m - 2.0 * self.wall_thickness_m
+
+    def _check(self) -> None:
+        inputs = CROSS_SECTION_INPUTS[self.shape]
+        for name in inputs:
+            if getattr(self, name) is None:
+                raise ConfigError(f": missing required key for shape {self.shape!r}", name)
+        derived = CROSS_SECTION_INPUTS["custom"]
+        for name in self.valid_keys({}):
+            if name in ("shape", *inputs, *derived) or getattr(self, name) is None:
+                continue
+            raise ConfigError(
+                f" = {_show(getattr(self, name))}: not used by shape {self.shape!r}"
+                f" (its inputs: {', '.join(inputs)})",
+                name,
+            )
+        if self.shape == "solid_circle":
+            self._set_derived(self.diameter_m, 0.0)
+        elif self.shape == "tube":
+            half_outer = self.outer_diameter_m / 2.0
+            if self.wall_thickness_m >= half_outer:
+                raise ConfigError(
+                    f" = {self.wall_thickness_m!r}: must be < outer_diameter_m / 2 = "
+                    f"{half_outer!r} (m)",
+                    "wall_thickness_m",
+                )
+            self._set_derived(self.outer_diameter_m, self.inner_diameter_m)
+
+    def _set_derived(self, outer_m: float, inner_m: float) -> None:
+        """Annulus area pi (do^2 - di^2) / 4 and second moment pi (do^4 - di^4) / 64."""
+        object.__setattr__(self, "area_m2", math.pi * (outer_m**2 - inner_m**2) / 4.0)
+        object.__setattr__(self, "second_moment_m4", math.pi * (outer_m**4 - inner_m**4) / 64.0)
+
+
+@dataclasses.dataclass(frozen=True)
+class BaseConfig(Section):
+    """Rigid base (satellite) of the free-floating robot, planar model (rotation about z)."""
+
+    mass_kg: float = param("base mass", "kg", "positive")
+    inertia_kgm2: float = param("base moment of inertia about z through its centre of mass",
+                                "kg m^2", "positive")
+    size_m: tuple[float, float, float] = param(
+        "base box edge lengths x, y, z (rendering and documentation)", "m", "positive"
+    )
+    joint1_mount_m: tuple[float, float] = param(
+        "joint-1 position in the base frame relative to the base centre of mass", "m"
+    )
+
+
+@dataclasses.dataclass(frozen=True)
+class LinkConfig(Section):
+    """One flexible link: an Euler-Bernoulli beam with a lumped body at its tip."""
+
+    length_m: float = param("link length (joint to tip)", "m", "positive")
+    mass_per_length_kg_m: float = param("distributed beam mass per length", "kg/m", "positive")
+    youngs_modulus_Pa: float = param("Young's modulus of the beam material", "Pa", "positive")
+    cross_section: CrossSection = param("beam cross-section")
+    tip_mass_kg: float = param("lumped mass at the tip (next actuator or hand)", "kg",
+                               "nonnegative")
+    tip_inertia_kgm2: float = param("rotary inertia of the lumped tip body about z", "kg m^2",
+                                    "nonnegative")
+    n_elements: int = param("number of beam finite elements", "", "positive", default=1)
+
+    @property
+    def EI_Nm2(self) -> float:  # noqa: N802 - engineering symbol
+        """Bending stiffness E I (N m^2)."""
+        return self.youngs_modulus_Pa * self.cross_section.second_moment_m4
+
+    @property
+    def EA_N(self) -> float:  # noqa: N802 - engineering symbol
+        """Axial stiffness E A (N)."""
+        return self.youngs_modulus_Pa * self.cross_section.area_m2
+
+    @property
+    def beam_mass_kg(self) -> float:
+        """Distributed mass of the beam, mass_per_length * length (kg), tip body excluded."""
+        return self.mass_per_length_kg_m * self.length_m
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig(Section):
+    """Free-floating robot: a rigid base and a serial chain of flexible links."""
+
+    base: BaseConfig = param("rigid base")
+    links: tuple[LinkConfig, ...] = param("flexible links, from the base outwards", min_len=1)
+    geometric_stiffening: bool = param(
+        "include the geometric (centrifugal) stiffening of the beams", default=True
+    )
+    stiffness_damping_s: float = param(
+        "stiffness-proportional structural damping coefficient beta, D = beta K", "s",
+        "nonnegative", default=0.0,
+    )
+    initial_joint_angles_rad: tuple[float, ...] = param(
+        "initial joint angles, one per link (default all zero)", "rad", default=()
+    )
+
+    @property
+    def n_links(self) -> int:
+        """Number of flexible links (= number of joints)."""
+        return len(self.links)
+
+    @property
+    def total_mass_kg(self) -> float:
+        """Base, beams and tip bodies (kg)."""
+        return self.base.mass_kg + sum(link.beam_mass_kg + link.tip_mass_kg for link in self.links)
+
+    def _check(self) -> None:
+        angles = self.initial_joint_angles_rad
+        if not angles:
+            object.__setattr__(self, "initial_joint_angles_rad", (0.0,) * self.n_links)
+        elif len(angles) != self.n_links:
+            raise ConfigError(
+                f" = {_show(angles)}: expected {self.n_links} values (one per link), "
+                f"got {len(angles)}",
+                "initial_joint_angles_rad",
+            )
+
+
+@dataclasses.dataclass(frozen=True)
+class SimulationConfig(Section):
+    """Time integration settings."""
+
+    dt_s: float = param("integration time step", "s", "positive", default=1e-3)
+    t_final_s: float = param("duration of the demo run", "s", "positive", default=5.0)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class Config(Section):
+    """A complete FlexCapture configuration (the top level of a YAML file).
+
+    ``source`` (file path or ``"<dict>"``) is bookkeeping: it is not a key of the file and is
+    ignored when comparing configurations.
+    """
+
+    name: str = param("configuration name", constraint="nonempty")
+    description: str = param("free-text description", default="")
+    robot: RobotConfig = param("the robot")
+    simulation: SimulationConfig = param("time integration", default_factory=SimulationConfig)
+    source: str = param("where the configuration was read from", default=DICT_SOURCE,
+                        internal=True, compare=False)
+
+
+# --------------------------------------------------------------------------------------------
+# YAML reading
+# --------------------------------------------------------------------------------------------
+class _YamlLoader(yaml.SafeLoader):
+    """Safe loader that reads ``1e-3`` as a float (YAML 1.1 would give a string) and rejects
+    duplicate keys."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=deep)
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r}", key_node.start_mark
+                )
+            seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_YamlLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9][0-9_]*(?:\.[0-9_]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def _read_yaml(path: Path) -> Any:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        reason = exc.strerror or str(exc)
+        raise ConfigError(f"cannot read config file: {reason}", source=str(path)) from exc
+    try:
+        return yaml.load(text, Loader=_YamlLoader)  # noqa: S506 - a SafeLoader subclass
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"YAML syntax error: {exc}", source=str(path)) from exc
+
+
+# --------------------------------------------------------------------------------------------
+# Finding configs
+# --------------------------------------------------------------------------------------------
+def _config_dir() -> Any:
+    """Directory (a Traversable) of the shipped YAML configs.
+
+    The installed package ``flexcapture_env.configs``; in a source checkout, where that package
+    is not importable, the repository's ``configs/`` directory next to the package.
+    """
+    try:
+        return importlib.resources.files(CONFIG_PACKAGE)
+    except ModuleNotFoundError:
+        return SOURCE_TREE_CONFIG_DIR
+
+
+def available_configs() -> tuple[str, ...]:
+    """Names of the shipped configurations (for ``load_config(name)``), sorted."""
+    directory = _config_dir()
+    names = {
+        entry.name.rsplit(".", 1)[0]
+        for entry in directory.iterdir()
+        if entry.is_file() and entry.name.endswith(YAML_SUFFIXES)
+    }
+    return tuple(sorted(names))
+
+
+def _is_path(spec: str | os.PathLike[str]) -> bool:
+    if isinstance(spec, os.PathLike):
+        return True
+    separators = {"/", os.sep} | ({os.altsep} if os.altsep else set())
+    return spec.endswith(YAML_SUFFIXES) or any(s in spec for s in separators)
+
+
+def _resolve_name(name: str) -> Path:
+    directory = _config_dir()
+    for suffix in YAML_SUFFIXES:
+        resource = directory / f"{name}{suffix}"
+        if resource.is_file():
+            return Path(str(resource))
+    available = ", ".join(available_configs()) or "(none found)"
+    raise ConfigError(
+        f"unknown config name {name!r}; available: {available} (or pass a path to a .yaml file)"
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+# --------------------------------------------------------------------------------------------
+def _merge(base: Any, override: Any, path: str = "") -> Any:
+    """Deep-merge ``override`` into ``base`` (both plain data; neither is modified).
+
+    Mappings merge key by key; a mapping with integer keys merges into a list element-wise
+    (``{"links": {0: {"tip_mass_kg": 2.0}}}``); anything else replaces the base value.
+    """
+    if isinstance(override, Mapping) and isinstance(base, Mapping):
+        merged = dict(base)
+        for key, value in override.items():
+            child = f"{path}.{key}" if path else str(key)
+            merged[key] = _merge(base[key], value, child) if key in base else copy.deepcopy(value)
+        return merged
+    if isinstance(override, Mapping) and isinstance(base, list) and all(
+        isinstance(k, int) and not _is_bool(k) for k in override
+    ):
+        merged_list = list(base)
+        for index, value in override.items():
+            if not -len(base) <= index < len(base):
+                raise ConfigError(
+                    f": override index {index} out of range (list has {len(base)} items)", path
+                )
+            merged_list[index] = _merge(base[index], value, f"{path}[{index}]")
+        return merged_list
+    return copy.deepcopy(override)
+
+
+def _plain(data: Any) -> Any:
+    """Turn nested mappings/tuples (and Section instances) into plain dicts/lists."""
+    if isinstance(data, Section):
+        return data.to_dict()
+    if isinstance(data, Mapping):
+        return {k: _plain(v) for k, v in data.items()}
+    if isinstance(data, tuple):
+        return [_plain(v) for v in data]
+    return data
+
+
+def _load_raw(spec: str | os.PathLike[str] | Mapping[str, Any] | Config) -> tuple[Any, str]:
+    """Read a config spec into plain data; return ``(data, source)``."""
+    if isinstance(spec, Config):
+        return spec.to_dict(), spec.source
+    if isinstance(spec, Mapping):
+        return _plain(spec), DICT_SOURCE
+    if not isinstance(spec, (str, os.PathLike)):
+        raise ConfigError(
+            f"expected a config name, a path or a dict, got {type(spec).__name__}"
+        )
+    path = Path(spec) if _is_path(spec) else _resolve_name(str(spec))
+    if not path.is_file():
+        raise ConfigError("config file not found", source=str(path))
+    return _read_yaml(path), str(path)
+
+
+def load_config(
+    spec: str | os.PathLike[str] | Mapping[str, Any] | Config,
+    overrides: Mapping[str, Any] | None = None,
+) -> Config:
+    """Load and validate a configuration.
+
+    :param spec: a shipped config name (``"paper_2link"``; see :func:`available_configs`), a
+        path (a :class:`pathlib.Path`, or a string ending in ``.yaml``/``.yml`` or containing a
+        path separator), a plain ``dict`` of the file's structure, or a :class:`Config`.
+    :param overrides: nested dict deep-merged into the data before validation, e.g.
+        ``{"robot": {"stiffness_damping_s": 0.0}}``; ``{"robot": {"links": {0: {...}}}}``
+        merges into one list element.
+    :return: the validated, frozen :class:`Config`; ``cfg.source`` is the file path or
+        ``"<dict>"``.
+    :raises ConfigError: for any invalid input, naming the field's dotted path and the source.
+    """
+    data, source = _load_raw(spec)
+    label = source
+    if overrides:
+        label = f"{source} (with overrides)"
+        try:
+            data = _merge(data, _plain(overrides))
+        except ConfigError as err:
+            raise err.from_source(label) from None
+    if data is None:
+        raise ConfigError("empty configuration", source=label)
+    if not isinstance(data, Mapping):
+        raise ConfigError(
+            f"expected a mapping at the top level, got {type(data).__name__}", source=label
+        )
+    try:
+        config = _build_section(Config, data)
+    except ConfigError as err:
+        raise err.from_source(label) from None
+    return dataclasses.replace(config, source=source)
