@@ -1,0 +1,19 @@
+"""FlexCapture: a free-floating space robot with flexible links capturing a target in orbit.
+
+Layers, each depending only on the ones before it:
+``config`` -> ``model`` (beam elements, equations of motion, compiled kernel) -> ``sim``
+(time integration).
+"""
+from flexcapture_env.config import ConfigError, load_config
+from flexcapture_env.model import FlexibleSpaceRobot
+from flexcapture_env.sim import SimulationDiverged, SimulationResult, simulate
+
+__all__ = [
+    "ConfigError",
+    "FlexibleSpaceRobot",
+    "SimulationDiverged",
+    "SimulationResult",
+    "load_config",
+    "simulate",
+]
+__version__ = "0.1.0"

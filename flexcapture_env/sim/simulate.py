@@ -1,0 +1,215 @@
+"""Time integration of eq. 2: the fast implicit-midpoint path and a tight reference path.
+
+``method="midpoint"`` (default)
+    Implicit midpoint rule on the Hamiltonian form (q, p = M q_dot), compiled. It is
+    A-stable, so a 1 ms step is stable for the stiffest finite-element modes (axial modes
+    of steel links at kHz included); it is symplectic and keeps quadratic first integrals,
+    so with no external force the linear and angular momentum of the free-floating system
+    are conserved to the Newton tolerance at any step - the base drift of paper eq. 5-6
+    is physics, not integration error. Second order; energy error stays bounded.
+``method="reference"``
+    scipy ``solve_ivp`` (DOP853, rtol 1e-11, atol 1e-12 by default) on the same (q, p)
+    state with ``forward_dynamics``; slow, used by tests as the truth for the fast path.
+
+Torque and external forces are sampled at the start of each step of ``dt`` and held
+over it (zero-order hold, as a digital controller applies them) on both paths, so the two
+integrate the same input.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from flexcapture_env.model import _kernel
+from flexcapture_env.model.robot import FlexibleSpaceRobot
+
+TorqueFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
+Prescription = Callable[[float], tuple[float, float, float]]
+
+#: Newton tolerance on the correction of q [m or rad] of the midpoint step.
+NEWTON_TOL = 1e-12
+NEWTON_MAX_ITER = 30
+METHODS = ("midpoint", "reference")
+
+
+class SimulationDiverged(RuntimeError):
+    """The integration broke down; the message names the time and the cause."""
+
+
+@dataclass
+class SimulationResult:
+    """One row per step of dt (first row: the initial state)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    tau: np.ndarray
+    newton_iterations: np.ndarray
+    method: str
+
+
+class _Constraints:
+    """Fixed and prescribed coordinates: their values and rates at any time."""
+
+    def __init__(self, robot: FlexibleSpaceRobot, q0, fixed, prescribed):
+        n = robot.n_dof
+        self.free = np.ones(n, dtype=np.bool_)
+        self.fixed = {int(i): float(q0[int(i)]) for i in (fixed or [])}
+        self.prescribed = {int(i): f for i, f in (prescribed or {}).items()}
+        for i in list(self.fixed) + list(self.prescribed):
+            if not 0 <= i < n:
+                raise ValueError(f"constrained coordinate index {i} out of range 0..{n - 1}")
+        overlap = set(self.fixed) & set(self.prescribed)
+        if overlap:
+            raise ValueError(f"coordinates {sorted(overlap)} are both fixed and prescribed")
+        for i in list(self.fixed) + list(self.prescribed):
+            self.free[i] = False
+        if not self.free.any():
+            raise ValueError("every coordinate is constrained; nothing to integrate")
+
+    def state(self, t: float, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray | None = None):
+        """Write the constrained values at time t into q, qd (and qdd) in place."""
+        for i, value in self.fixed.items():
+            q[i], qd[i] = value, 0.0
+            if qdd is not None:
+                qdd[i] = 0.0
+        for i, f in self.prescribed.items():
+            pos, vel, acc = f(t)
+            q[i], qd[i] = pos, vel
+            if qdd is not None:
+                qdd[i] = acc
+
+
+def _check_inputs(robot, q0, qd0, t_final, dt):
+    q0 = robot._q(q0, "q0").copy()
+    qd0 = robot._q(qd0, "qd0").copy()
+    if not (np.isfinite(t_final) and t_final > 0):
+        raise ValueError(f"t_final must be a positive number of seconds, got {t_final}")
+    if not (np.isfinite(dt) and 0 < dt <= t_final):
+        raise ValueError(f"dt must be in (0, t_final], got {dt}")
+    return q0, qd0
+
+
+def _torque_at(robot, torque, t, q, qd):
+    if torque is None:
+        return np.zeros(robot.n_joints)
+    tau = np.asarray(torque(t, q, qd), dtype=float)
+    if tau.shape != (robot.n_joints,):
+        raise ValueError(f"torque(t, q, qd) must return shape ({robot.n_joints},), got {tau.shape}")
+    if not np.all(np.isfinite(tau)):
+        raise SimulationDiverged(f"t = {t:.6f} s: torque function returned a non-finite value {tau}")
+    return tau
+
+
+def simulate(
+    robot: FlexibleSpaceRobot,
+    q0,
+    qd0,
+    t_final: float,
+    dt: float,
+    torque: TorqueFn | None = None,
+    fixed: Sequence[int] | None = None,
+    prescribed: Mapping[int, Prescription] | None = None,
+    method: str | None = None,
+    rtol: float = 1e-11,
+    atol: float = 1e-12,
+) -> SimulationResult:
+    """Integrate the robot from (q0, qd0) for ``t_final`` seconds, sampled every ``dt`` seconds.
+
+    :param torque: ``torque(t, q, qd) -> tau`` joint torques [N m], held over each step.
+    :param fixed: coordinate indices held at their initial values (e.g. a clamped base: 0, 1, 2).
+    :param prescribed: ``{index: f}`` with ``f(t) -> (position, velocity, acceleration)``.
+    :param method: ``"midpoint"`` (default, fast) or ``"reference"`` (solve_ivp DOP853).
+    :raises SimulationDiverged: naming the time and the cause, instead of returning NaN.
+    """
+    method = method or "midpoint"
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    q0, qd0 = _check_inputs(robot, q0, qd0, t_final, dt)
+    cons = _Constraints(robot, q0, fixed, prescribed)
+    cons.state(0.0, q0, qd0)
+    n_steps = int(round(t_final / dt))
+    t = dt * np.arange(n_steps + 1)
+    if method == "midpoint":
+        return _run_midpoint(robot, q0, qd0, t, dt, torque, cons)
+    return _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol)
+
+
+def _run_midpoint(robot, q0, qd0, t, dt, torque, cons) -> SimulationResult:
+    n, n_steps = robot.n_dof, len(t) - 1
+    Q_out = np.zeros((n_steps + 1, robot.n_joints))
+    q_out = np.empty((n_steps + 1, n))
+    qd_out = np.empty((n_steps + 1, n))
+    iters = np.zeros(n_steps + 1, dtype=np.int64)
+    q_out[0], qd_out[0] = q0, qd0
+    p = _kernel.generalized_momentum(robot.fpar, robot.ipar, q0, qd0)
+    q1c, qd1c = np.zeros(n), np.zeros(n)
+    q1, p1, qd1 = np.empty(n), np.empty(n), np.empty(n)
+    q, qd = q0, qd0
+    for k in range(n_steps):
+        tau = _torque_at(robot, torque, t[k], q, qd)
+        Q_out[k] = tau
+        Q = np.zeros(n)
+        Q[robot.joint_slice] = tau
+        cons.state(t[k + 1], q1c, qd1c)
+        status = _kernel.avf_step(
+            robot.fpar, robot.ipar, robot.damping, q, qd, p, Q, dt, cons.free, q1c, qd1c,
+            NEWTON_TOL, NEWTON_MAX_ITER, q1, p1, qd1,
+        )
+        if status < 0:
+            cause = "Newton iteration did not converge" if status == -1 else "state became non-finite or singular"
+            raise SimulationDiverged(
+                f"t = {t[k]:.6f} s: midpoint step of dt = {dt} s failed ({cause}); "
+                f"max |q| = {np.max(np.abs(q)):.3g}, max |qd| = {np.max(np.abs(qd)):.3g}. "
+                "Reduce dt or check the torque input and the config's stiffness."
+            )
+        iters[k + 1] = status
+        q, qd, p = q1.copy(), qd1.copy(), p1.copy()
+        q_out[k + 1], qd_out[k + 1] = q, qd
+    Q_out[-1] = Q_out[-2] if n_steps else 0.0
+    return SimulationResult(t, q_out, qd_out, Q_out, iters, "midpoint")
+
+
+def _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol) -> SimulationResult:
+    """State y = (q, qd); the constrained coordinates follow their prescription exactly."""
+    n = robot.n_dof
+    free = cons.free
+    q_out = np.empty((len(t), n))
+    qd_out = np.empty((len(t), n))
+    tau_out = np.zeros((len(t), robot.n_joints))
+    q_out[0], qd_out[0] = q0, qd0
+    q, qd = q0.copy(), qd0.copy()
+    for k in range(len(t) - 1):
+        tau = _torque_at(robot, torque, t[k], q, qd)
+        tau_out[k] = tau
+
+        def rhs(time, y, tau=tau):
+            qq, vv, aa = y[:n].copy(), y[n:].copy(), np.zeros(n)
+            cons.state(time, qq, vv, aa)
+            qdd = _constrained_accelerations(robot, qq, vv, aa, tau, free)
+            return np.concatenate([vv, qdd])
+
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), np.concatenate([q, qd]), method="DOP853", rtol=rtol, atol=atol)
+        if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
+            raise SimulationDiverged(f"t = {t[k]:.6f} s: reference integrator failed: {sol.message}")
+        q, qd = sol.y[:n, -1].copy(), sol.y[n:, -1].copy()
+        cons.state(t[k + 1], q, qd)
+        q_out[k + 1], qd_out[k + 1] = q, qd
+    tau_out[-1] = tau_out[-2] if len(t) > 1 else 0.0
+    return SimulationResult(t, q_out, qd_out, tau_out, np.zeros(len(t), dtype=np.int64), "reference")
+
+
+def _constrained_accelerations(robot, q, qd, qdd_c, tau, free):
+    """Free accelerations from the free rows of eq. 2 with the constrained ones given."""
+    M, c = _kernel.dynamics(robot.fpar, robot.ipar, q, qd, 3)[:2]
+    f = np.zeros(robot.n_dof)
+    _kernel.elastic(robot.fpar, robot.ipar, q, f, np.zeros((1, 1)), False, robot.params.geometric_stiffening)
+    Q = np.zeros(robot.n_dof)
+    Q[robot.joint_slice] = tau
+    rhs = Q - c - f - robot.damping @ qd - M[:, ~free] @ qdd_c[~free]
+    qdd = qdd_c.copy()
+    qdd[free] = np.linalg.solve(M[np.ix_(free, free)], rhs[free])
+    return qdd
