@@ -12,6 +12,8 @@ Tests check it against ``equations.py`` to round-off. Layout of the packed param
 from __future__ import annotations
 
 import numpy as np
+from collections import namedtuple
+
 from numba import njit
 
 from flexcapture_env.model.beam import GAUSS_W, GAUSS_XI
@@ -21,6 +23,14 @@ _GW = np.ascontiguousarray(GAUSS_W)
 _N_BASE = 3
 _N_LINK_PAR = 6
 _N_HEAD = 6
+
+#: Per-simulation scratch of the AVF step: Newton matrix (LU), its pivots, and the
+#: acceleration estimate of the predictor.
+AVFWorkspace = namedtuple("AVFWorkspace", ["jac", "piv", "acc"])
+
+
+def avf_workspace(n_dof: int, n_free: int) -> AVFWorkspace:
+    return AVFWorkspace(np.zeros((n_free, n_free)), np.zeros(n_free, np.int64), np.zeros(n_dof))
 
 
 @njit(cache=True)
@@ -627,7 +637,7 @@ def _free_indices(free):
 
 
 @njit(cache=True)
-def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1):
+def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work):
     """One step of the average-vector-field method on the Hamiltonian form of eq. 2.
 
     With z = (q, p), p = M(q) q_dot, and the straight line z(xi) = (1 - xi) z0 + xi z1:
@@ -647,30 +657,40 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
     Damping acts on the chord rate (q1 - q0)/h, which equals the mean velocity at the solution.
 
     Solution: for a given q1 the first equation is linear in p1, p1 = A^-1 ((q1 - q0)/h - b),
-    A = sum_g w_g xi_g M_g^-1 - eliminated exactly; Newton on q1 then uses the Jacobian
+    A = sum_g w_g xi_g M_g^-1 - eliminated exactly (without forming an inverse); Newton on q1 then uses the Jacobian
     2M/h + D + h K_T/2 + (C - C^T) at the midpoint (C = sum m J^T J_dot; the skew part is the
     gyroscopic coupling of the light slope coordinates), refreshed when convergence slows.
     Fixed/prescribed coordinates (free[i] False) follow q1c, qd1c, their rate interpolated
     linearly along the step; their momentum rows are not solved (the reaction is implicit).
     Returns the iteration count, -1 if Newton did not converge, -2 if the state went
     non-finite or a matrix was singular. qd1 solves M(q1) qd1 = p1 on the free rows.
+
+    ``work`` (from ``avf_workspace``) holds the Newton matrix and carries between steps the last
+    acceleration estimate for the predictor q1 = q0 + h qd0 + h^2/2 qdd (one Newton iteration
+    fewer on smooth motion; a Jacobian reused across steps cost more iterations than it saved).
     """
     n = ipar[1]
     fi = _free_indices(free)
     nf = fi.shape[0]
     ng = _AVF_XI.shape[0]
     geometric = fpar[4] != 0.0
+    acc_est = work.acc
     for i in range(n):
-        q1[i] = q0[i] + h * qd0[i] if free[i] else q1c[i]
+        q1[i] = q0[i] + h * qd0[i] + 0.5 * h * h * acc_est[i] if free[i] else q1c[i]
     qg = np.empty((ng, n))
     vg = np.empty((ng, n))
-    Minv = np.empty((ng, nf, nf))
+    Mg = np.empty((ng, nf, nf))
+    LUg = np.empty((ng, nf, nf))
+    pivg = np.empty((ng, nf), np.int64)
     off = np.empty((ng, nf))
+    y = np.empty(nf)
+    tmp = np.empty(nf)
     Mf = np.empty((nf, nf))
     A = np.empty((nf, nf))
     b = np.empty(nf)
     p1f = np.empty(nf)
-    Jac = np.empty((nf, nf))
+    Jac = work.jac
+    pivJ = work.piv
     piv = np.empty(nf, np.int64)
     pivA = np.empty(nf, np.int64)
     r = np.empty(nf)
@@ -690,11 +710,9 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
     refresh = True
     dprev = np.inf
     for it in range(max_iter):
-        # --- p1 from q1, exactly: q1 - q0 = h sum_g w_g v_g, v_g = M_g^-1 (p_g - M_FC v_C)
-        for a in range(nf):
-            b[a] = 0.0
-            for bb in range(nf):
-                A[a, bb] = 0.0
+        # --- p1 from q1, exactly: q1 - q0 = h sum_g w_g v_g, v_g = M_g^-1 (p_g - M_FC v_C).
+        # With two nodes, A = a M_1^-1 + b M_2^-1 (a, b = w_g xi_g) has the inverse
+        # A^-1 = M_2 (a M_2 + b M_1)^-1 M_1, so no explicit inverse is formed.
         for g in range(ng):
             xi = _AVF_XI[g]
             for i in range(n):
@@ -709,21 +727,37 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
                         acc += M[fi[a], j] * vg[g, j]
                 off[g, a] = acc
                 for bb in range(nf):
-                    Mf[a, bb] = M[fi[a], fi[bb]]
-            if not _lu_factor(Mf, piv):
+                    Mg[g, a, bb] = M[fi[a], fi[bb]]
+                    LUg[g, a, bb] = M[fi[a], fi[bb]]
+            if not _lu_factor(LUg[g], pivg[g]):
                 return -2
-            _lu_inverse(Mf, piv, Minv[g])
-            w = _AVF_W[g]
-            for a in range(nf):
-                for bb in range(nf):
-                    A[a, bb] += w * xi * Minv[g, a, bb]
-                    b[a] += w * Minv[g, a, bb] * ((1.0 - xi) * p0[fi[bb]] - off[g, bb])
+        # b_vec = sum_g w_g (1 - xi_g) M_g^-1 p0 - w_g M_g^-1 off_g ;  y = (q1 - q0)/h - b_vec
         for a in range(nf):
-            i = fi[a]
-            p1f[a] = (q1[i] - q0[i]) / h - b[a]
+            y[a] = (q1[fi[a]] - q0[fi[a]]) / h
+        for g in range(ng):
+            xi = _AVF_XI[g]
+            for a in range(nf):
+                tmp[a] = (1.0 - xi) * p0[fi[a]] - off[g, a]
+            _lu_solve(LUg[g], pivg[g], tmp)
+            for a in range(nf):
+                y[a] -= _AVF_W[g] * tmp[a]
+        # p1 = M_2 (a M_2 + b M_1)^-1 M_1 y
+        ca = _AVF_W[0] * _AVF_XI[0]
+        cb = _AVF_W[1] * _AVF_XI[1]
+        for a in range(nf):
+            acc = 0.0
+            for bb in range(nf):
+                acc += Mg[0, a, bb] * y[bb]
+                A[a, bb] = ca * Mg[1, a, bb] + cb * Mg[0, a, bb]
+            tmp[a] = acc
         if not _lu_factor(A, pivA):
             return -2
-        _lu_solve(A, pivA, p1f)
+        _lu_solve(A, pivA, tmp)
+        for a in range(nf):
+            acc = 0.0
+            for bb in range(nf):
+                acc += Mg[1, a, bb] * tmp[bb]
+            p1f[a] = acc
         # --- forces along the line
         for i in range(n):
             acc = 0.0
@@ -733,10 +767,10 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
         for g in range(ng):
             xi = _AVF_XI[g]
             for a in range(nf):
-                acc = 0.0
-                for bb in range(nf):
-                    acc += Minv[g, a, bb] * ((1.0 - xi) * p0[fi[bb]] + xi * p1f[bb] - off[g, bb])
-                vg[g, fi[a]] = acc
+                tmp[a] = (1.0 - xi) * p0[fi[a]] + xi * p1f[a] - off[g, a]
+            _lu_solve(LUg[g], pivg[g], tmp)
+            for a in range(nf):
+                vg[g, fi[a]] = tmp[a]
             dTdq[:] = 0.0
             _chain(fpar, ipar, qg[g], vg[g], M, c, dTdq, mom, 4, ee, noC)
             fel[:] = 0.0
@@ -764,11 +798,11 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
                     ia = fi[a]
                     ib = fi[bb]
                     Jac[a, bb] = 2.0 / h * M[ia, ib] + D[ia, ib] + 0.5 * h * K[ia, ib] + Cm[ia, ib] - Cm[ib, ia]
-            if not _lu_factor(Jac, piv):
+            if not _lu_factor(Jac, pivJ):
                 status = -2
                 break
             refresh = False
-        _lu_solve(Jac, piv, r)
+        _lu_solve(Jac, pivJ, r)
         dmax = 0.0
         for a in range(nf):
             if abs(r[a]) > dmax:
@@ -804,6 +838,8 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
         qd1[fi[a]] = r[a]
     if not (np.all(np.isfinite(q1)) and np.all(np.isfinite(qd1))):
         return -2
+    for i in range(n):
+        acc_est[i] = (qd1[i] - qd0[i]) / h
     return status
 
 
@@ -813,3 +849,29 @@ def generalized_momentum(fpar, ipar, q, qd):
     n = ipar[1]
     M = dynamics(fpar, ipar, q, qd, 1)[0]
     return M @ qd
+
+
+@njit(cache=True)
+def avf_run(fpar, ipar, D, q, qd, p, Q, h, n_steps, free, tol, max_iter, q_out, qd_out, iters, work):
+    """``n_steps`` AVF steps with constant generalized force Q and no prescribed motion
+    (constrained coordinates, free[i] False, stay where they are). Updates q, qd, p in place
+    and writes every state to q_out, qd_out (n_steps, n_dof). Returns the number of steps
+    done: fewer than n_steps means step (return value) failed with status iters[k]."""
+    n = ipar[1]
+    q1 = np.empty(n)
+    p1 = np.empty(n)
+    qd1 = np.empty(n)
+    q1c = q.copy()
+    qd1c = np.zeros(n)
+    for k in range(n_steps):
+        status = avf_step(fpar, ipar, D, q, qd, p, Q, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work)
+        iters[k] = status
+        if status < 0:
+            return k
+        for i in range(n):
+            q[i] = q1[i]
+            qd[i] = qd1[i]
+            p[i] = p1[i]
+            q_out[k, i] = q1[i]
+            qd_out[k, i] = qd1[i]
+    return n_steps

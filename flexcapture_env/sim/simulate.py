@@ -1,19 +1,21 @@
-"""Time integration of eq. 2: the fast implicit-midpoint path and a tight reference path.
+"""Time integration of eq. 2: the fast energy-momentum integrator and a tight reference path.
 
-``method="midpoint"`` (default)
-    Implicit midpoint rule on the Hamiltonian form (q, p = M q_dot), compiled. It is
-    A-stable, so a 1 ms step is stable for the stiffest finite-element modes (axial modes
-    of steel links at kHz included); it is symplectic and keeps quadratic first integrals,
-    so with no external force the linear and angular momentum of the free-floating system
-    are conserved to the Newton tolerance at any step - the base drift of paper eq. 5-6
-    is physics, not integration error. Second order; energy error stays bounded.
+``method="avf"`` (default)
+    The average-vector-field method on the Hamiltonian form (q, p = M q_dot), compiled
+    (``_kernel.avf_step``). It conserves the linear and angular momentum of the
+    free-floating system exactly (to the Newton tolerance) at any step - the base drift of
+    paper eq. 5-6 is physics, not integration error - and the energy to the quadrature error
+    of the kinetic part. Conserved energy bounds the state, so a 1 ms step stays stable for
+    finite-element modes far above 1/h (the kHz axial modes of steel links included) that
+    it cannot resolve; it is second order and, for a quadratic energy, the implicit midpoint
+    rule. A step whose Newton iteration fails is retried as 2, 4, ... 16 substeps before
+    ``SimulationDiverged`` is raised.
 ``method="reference"``
-    scipy ``solve_ivp`` (DOP853, rtol 1e-11, atol 1e-12 by default) on the same (q, p)
-    state with ``forward_dynamics``; slow, used by tests as the truth for the fast path.
+    scipy ``solve_ivp`` (DOP853, rtol 1e-11, atol 1e-12 by default) on (q, q_dot) with the
+    forward dynamics; slow, used by tests as the truth for the fast path.
 
-Torque and external forces are sampled at the start of each step of ``dt`` and held
-over it (zero-order hold, as a digital controller applies them) on both paths, so the two
-integrate the same input.
+Torque is sampled at the start of each step of ``dt`` and held over it (zero-order hold,
+as a digital controller applies it) on both paths, so the two integrate the same input.
 """
 from __future__ import annotations
 
@@ -29,10 +31,12 @@ from flexcapture_env.model.robot import FlexibleSpaceRobot
 TorqueFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 Prescription = Callable[[float], tuple[float, float, float]]
 
-#: Newton tolerance on the correction of q [m or rad] of the midpoint step.
+#: Newton tolerance on the correction of q [m or rad] of one step.
 NEWTON_TOL = 1e-12
 NEWTON_MAX_ITER = 30
-METHODS = ("midpoint", "reference")
+#: A failed step is retried with 2**k substeps, k = 1 .. MAX_HALVINGS.
+MAX_HALVINGS = 4
+METHODS = ("avf", "reference")
 
 
 class SimulationDiverged(RuntimeError):
@@ -122,10 +126,10 @@ def simulate(
     :param torque: ``torque(t, q, qd) -> tau`` joint torques [N m], held over each step.
     :param fixed: coordinate indices held at their initial values (e.g. a clamped base: 0, 1, 2).
     :param prescribed: ``{index: f}`` with ``f(t) -> (position, velocity, acceleration)``.
-    :param method: ``"midpoint"`` (default, fast) or ``"reference"`` (solve_ivp DOP853).
+    :param method: ``"avf"`` (default, fast) or ``"reference"`` (solve_ivp DOP853).
     :raises SimulationDiverged: naming the time and the cause, instead of returning NaN.
     """
-    method = method or "midpoint"
+    method = method or "avf"
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     q0, qd0 = _check_inputs(robot, q0, qd0, t_final, dt)
@@ -133,44 +137,78 @@ def simulate(
     cons.state(0.0, q0, qd0)
     n_steps = int(round(t_final / dt))
     t = dt * np.arange(n_steps + 1)
-    if method == "midpoint":
-        return _run_midpoint(robot, q0, qd0, t, dt, torque, cons)
+    if method == "avf":
+        return _run_fast(robot, q0, qd0, t, dt, torque, cons)
     return _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol)
 
 
-def _run_midpoint(robot, q0, qd0, t, dt, torque, cons) -> SimulationResult:
+def _run_fast(robot, q0, qd0, t, dt, torque, cons) -> SimulationResult:
     n, n_steps = robot.n_dof, len(t) - 1
-    Q_out = np.zeros((n_steps + 1, robot.n_joints))
+    tau_out = np.zeros((n_steps + 1, robot.n_joints))
     q_out = np.empty((n_steps + 1, n))
     qd_out = np.empty((n_steps + 1, n))
     iters = np.zeros(n_steps + 1, dtype=np.int64)
     q_out[0], qd_out[0] = q0, qd0
-    p = _kernel.generalized_momentum(robot.fpar, robot.ipar, q0, qd0)
-    q1c, qd1c = np.zeros(n), np.zeros(n)
-    q1, p1, qd1 = np.empty(n), np.empty(n), np.empty(n)
-    q, qd = q0, qd0
+    stepper = _Stepper(robot, cons)
+    state = stepper.start(q0, qd0)
     for k in range(n_steps):
-        tau = _torque_at(robot, torque, t[k], q, qd)
-        Q_out[k] = tau
+        tau = _torque_at(robot, torque, t[k], state[0], state[1])
+        tau_out[k] = tau
         Q = np.zeros(n)
         Q[robot.joint_slice] = tau
-        cons.state(t[k + 1], q1c, qd1c)
-        status = _kernel.avf_step(
-            robot.fpar, robot.ipar, robot.damping, q, qd, p, Q, dt, cons.free, q1c, qd1c,
-            NEWTON_TOL, NEWTON_MAX_ITER, q1, p1, qd1,
-        )
-        if status < 0:
-            cause = "Newton iteration did not converge" if status == -1 else "state became non-finite or singular"
-            raise SimulationDiverged(
-                f"t = {t[k]:.6f} s: midpoint step of dt = {dt} s failed ({cause}); "
-                f"max |q| = {np.max(np.abs(q)):.3g}, max |qd| = {np.max(np.abs(qd)):.3g}. "
-                "Reduce dt or check the torque input and the config's stiffness."
+        state, iters[k + 1] = stepper.step(state, Q, t[k], dt)
+        q_out[k + 1], qd_out[k + 1] = state[0], state[1]
+    if n_steps:
+        tau_out[-1] = tau_out[-2]
+    return SimulationResult(t, q_out, qd_out, tau_out, iters, "avf")
+
+
+class _Stepper:
+    """One AVF step of dt with constant generalized force Q, with substep retries."""
+
+    def __init__(self, robot: FlexibleSpaceRobot, cons: "_Constraints"):
+        self.robot, self.cons = robot, cons
+        n = robot.n_dof
+        self.work = _kernel.avf_workspace(n, int(cons.free.sum()))
+        self.q1c, self.qd1c = np.zeros(n), np.zeros(n)
+
+    def start(self, q0, qd0):
+        """State (q, qd, p) from (q0, qd0)."""
+        p0 = _kernel.generalized_momentum(self.robot.fpar, self.robot.ipar, q0, qd0)
+        return q0.copy(), qd0.copy(), p0
+
+    def _try(self, state, Q, t0, dt, n_sub):
+        r, n = self.robot, self.robot.n_dof
+        q, qd, p = state
+        status_total = 0
+        for j in range(n_sub):
+            h = dt / n_sub
+            self.cons.state(t0 + (j + 1) * h, self.q1c, self.qd1c)
+            q1, p1, qd1 = np.empty(n), np.empty(n), np.empty(n)
+            status = _kernel.avf_step(
+                r.fpar, r.ipar, r.damping, q, qd, p, Q, h, self.cons.free, self.q1c, self.qd1c,
+                NEWTON_TOL, NEWTON_MAX_ITER, q1, p1, qd1, self.work,
             )
-        iters[k + 1] = status
-        q, qd, p = q1.copy(), qd1.copy(), p1.copy()
-        q_out[k + 1], qd_out[k + 1] = q, qd
-    Q_out[-1] = Q_out[-2] if n_steps else 0.0
-    return SimulationResult(t, q_out, qd_out, Q_out, iters, "midpoint")
+            if status < 0:
+                return None, status
+            status_total += status
+            q, qd, p = q1, qd1, p1
+        return (q, qd, p), status_total
+
+    def step(self, state, Q, t0, dt):
+        status = 0
+        for halvings in range(MAX_HALVINGS + 1):
+            new_state, status = self._try(state, Q, t0, dt, 2**halvings)
+            if new_state is not None:
+                return new_state, status
+            self.work.acc[:] = 0.0
+        q, qd, _ = state
+        cause = "Newton iteration did not converge" if status == -1 else "state became non-finite or singular"
+        raise SimulationDiverged(
+            f"t = {t0:.6f} s: step of dt = {dt} s failed ({cause}) even as {2**MAX_HALVINGS} substeps; "
+            f"max |q| = {np.max(np.abs(q)):.3g}, max |qd| = {np.max(np.abs(qd)):.3g}. "
+            "Check the torque input, the initial state and the config's stiffness."
+        )
 
 
 def _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol) -> SimulationResult:
@@ -182,6 +220,7 @@ def _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol) -> Simulatio
     tau_out = np.zeros((len(t), robot.n_joints))
     q_out[0], qd_out[0] = q0, qd0
     q, qd = q0.copy(), qd0.copy()
+    first_step = None
     for k in range(len(t) - 1):
         tau = _torque_at(robot, torque, t[k], q, qd)
         tau_out[k] = tau
@@ -189,12 +228,20 @@ def _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol) -> Simulatio
         def rhs(time, y, tau=tau):
             qq, vv, aa = y[:n].copy(), y[n:].copy(), np.zeros(n)
             cons.state(time, qq, vv, aa)
-            qdd = _constrained_accelerations(robot, qq, vv, aa, tau, free)
+            if not np.all(np.isfinite(y)):
+                return np.full(2 * n, np.inf)  # a wild trial stage: the step is rejected and shrunk
+            try:
+                qdd = _constrained_accelerations(robot, qq, vv, aa, tau, free)
+            except np.linalg.LinAlgError:
+                return np.full(2 * n, np.inf)
             return np.concatenate([vv, qdd])
 
-        sol = solve_ivp(rhs, (t[k], t[k + 1]), np.concatenate([q, qd]), method="DOP853", rtol=rtol, atol=atol)
+        sol = solve_ivp(rhs, (t[k], t[k + 1]), np.concatenate([q, qd]), method="DOP853", rtol=rtol, atol=atol,
+                        first_step=first_step)
         if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
             raise SimulationDiverged(f"t = {t[k]:.6f} s: reference integrator failed: {sol.message}")
+        if len(sol.t) > 1:
+            first_step = min(dt, float(sol.t[-1] - sol.t[-2]))
         q, qd = sol.y[:n, -1].copy(), sol.y[n:, -1].copy()
         cons.state(t[k + 1], q, qd)
         q_out[k + 1], qd_out[k + 1] = q, qd
