@@ -1,4 +1,5 @@
-"""Time integration: implicit midpoint (fast) and solve_ivp (reference)."""
-from flexcapture_env.sim.simulate import SimulationDiverged, SimulationResult, simulate
+"""Time integration: the AVF energy-momentum stepper (fast) and solve_ivp (reference)."""
+from flexcapture_env.sim.simulate import SimulationResult, simulate
+from flexcapture_env.sim.stepper import SimulationDiverged, Stepper
 
-__all__ = ["SimulationDiverged", "SimulationResult", "simulate"]
+__all__ = ["SimulationDiverged", "SimulationResult", "Stepper", "simulate"]

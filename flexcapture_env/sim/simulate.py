@@ -25,22 +25,13 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from flexcapture_env.model import _kernel
 from flexcapture_env.model.robot import FlexibleSpaceRobot
+from flexcapture_env.sim.stepper import SimulationDiverged, Stepper
 
 TorqueFn = Callable[[float, np.ndarray, np.ndarray], np.ndarray]
 Prescription = Callable[[float], tuple[float, float, float]]
 
-#: Newton tolerance on the correction of q [m or rad] of one step.
-NEWTON_TOL = 1e-12
-NEWTON_MAX_ITER = 30
-#: A failed step is retried with 2**k substeps, k = 1 .. MAX_HALVINGS.
-MAX_HALVINGS = 4
 METHODS = ("avf", "reference")
-
-
-class SimulationDiverged(RuntimeError):
-    """The integration broke down; the message names the time and the cause."""
 
 
 @dataclass
@@ -149,66 +140,21 @@ def _run_fast(robot, q0, qd0, t, dt, torque, cons) -> SimulationResult:
     qd_out = np.empty((n_steps + 1, n))
     iters = np.zeros(n_steps + 1, dtype=np.int64)
     q_out[0], qd_out[0] = q0, qd0
-    stepper = _Stepper(robot, cons)
+    stepper = Stepper(robot, cons.free, cons.state if cons.prescribed else None)
     state = stepper.start(q0, qd0)
+    if torque is None:  # one compiled call for the whole run
+        stepper.advance(state, np.zeros(n), 0.0, dt, n_steps, q_out[1:], qd_out[1:], iters[1:])
+        return SimulationResult(t, q_out, qd_out, tau_out, iters, "avf")
+    Q = np.zeros(n)
     for k in range(n_steps):
         tau = _torque_at(robot, torque, t[k], state[0], state[1])
         tau_out[k] = tau
-        Q = np.zeros(n)
         Q[robot.joint_slice] = tau
-        state, iters[k + 1] = stepper.step(state, Q, t[k], dt)
-        q_out[k + 1], qd_out[k + 1] = state[0], state[1]
+        state = stepper.advance(state, Q, t[k], dt, 1, q_out[k + 1 : k + 2], qd_out[k + 1 : k + 2],
+                                iters[k + 1 : k + 2])
     if n_steps:
         tau_out[-1] = tau_out[-2]
     return SimulationResult(t, q_out, qd_out, tau_out, iters, "avf")
-
-
-class _Stepper:
-    """One AVF step of dt with constant generalized force Q, with substep retries."""
-
-    def __init__(self, robot: FlexibleSpaceRobot, cons: "_Constraints"):
-        self.robot, self.cons = robot, cons
-        n = robot.n_dof
-        self.work = _kernel.avf_workspace(n, int(cons.free.sum()))
-        self.q1c, self.qd1c = np.zeros(n), np.zeros(n)
-
-    def start(self, q0, qd0):
-        """State (q, qd, p) from (q0, qd0)."""
-        p0 = _kernel.generalized_momentum(self.robot.fpar, self.robot.ipar, q0, qd0)
-        return q0.copy(), qd0.copy(), p0
-
-    def _try(self, state, Q, t0, dt, n_sub):
-        r, n = self.robot, self.robot.n_dof
-        q, qd, p = state
-        status_total = 0
-        for j in range(n_sub):
-            h = dt / n_sub
-            self.cons.state(t0 + (j + 1) * h, self.q1c, self.qd1c)
-            q1, p1, qd1 = np.empty(n), np.empty(n), np.empty(n)
-            status = _kernel.avf_step(
-                r.fpar, r.ipar, r.damping, q, qd, p, Q, h, self.cons.free, self.q1c, self.qd1c,
-                NEWTON_TOL, NEWTON_MAX_ITER, q1, p1, qd1, self.work,
-            )
-            if status < 0:
-                return None, status
-            status_total += status
-            q, qd, p = q1, qd1, p1
-        return (q, qd, p), status_total
-
-    def step(self, state, Q, t0, dt):
-        status = 0
-        for halvings in range(MAX_HALVINGS + 1):
-            new_state, status = self._try(state, Q, t0, dt, 2**halvings)
-            if new_state is not None:
-                return new_state, status
-            self.work.acc[:] = 0.0
-        q, qd, _ = state
-        cause = "Newton iteration did not converge" if status == -1 else "state became non-finite or singular"
-        raise SimulationDiverged(
-            f"t = {t0:.6f} s: step of dt = {dt} s failed ({cause}) even as {2**MAX_HALVINGS} substeps; "
-            f"max |q| = {np.max(np.abs(q)):.3g}, max |qd| = {np.max(np.abs(qd)):.3g}. "
-            "Check the torque input, the initial state and the config's stiffness."
-        )
 
 
 def _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol) -> SimulationResult:
