@@ -20,6 +20,10 @@ description: >-
   Physically odd values kept on purpose (see the comments in the file).
 
 robot:
+  # joint_armature_kgm2 is not in Table 1: the reflected rotor inertia of each joint motor,
+  # J_rotor * N^2 = 1e-6 kg m^2 * 100^2 = 0.01 kg m^2 (a small servo behind a 100:1 gear).
+  # Without it a joint torque meets ~1e-4 kg m^2 at high frequency (the slope mode of the
+  # stiff 0.2 m rod), and no digital joint servo at 1 kHz is stable with a useful gain.
   base:
     mass_kg: 10.0
     inertia_kgm2: 0.015            # Table 1 Jzz, as printed (uniform cube would be 1.667)
@@ -44,6 +48,7 @@ robot:
       tip_mass_kg: 1.0             # joint-2 actuator
       tip_inertia_kgm2: 0.015
       n_elements: 1
+      joint_armature_kgm2: 0.01
     - length_m: 0.2
       mass_per_length_kg_m: 1.5
       youngs_modulus_Pa: 210.0e9
@@ -51,6 +56,7 @@ robot:
       tip_mass_kg: 1.0             # hand
       tip_inertia_kgm2: 0.015
       n_elements: 1
+      joint_armature_kgm2: 0.01
 
   geometric_stiffening: true
   stiffness_damping_s: 0.0         # the paper models no structural damping

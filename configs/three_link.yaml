@@ -12,6 +12,11 @@ description: >-
   link tips and light stiffness-proportional damping.
 
 robot:
+  # joint_armature_kgm2: reflected rotor inertia of each joint motor, J_rotor * N^2, e.g. a
+  # 5e-5 kg m^2 rotor behind a 100:1 harmonic drive = 0.5 kg m^2 (joints 2, 3: smaller motors).
+  # Without it the only inertia a joint torque meets at high frequency is the tip body and the
+  # slope mode of the link ahead (~2e-3 kg m^2), and any digital joint servo at 1 kHz with a
+  # useful gain is unstable (K_d dt / J > 2) - a real arm never sees this.
   base:
     mass_kg: 100.0
     inertia_kgm2: 16.666666666666668   # uniform cube: m (a^2 + b^2) / 12 = 100 * 2 / 12
@@ -33,6 +38,7 @@ robot:
       tip_mass_kg: 2.0             # joint-2 actuator
       tip_inertia_kgm2: 0.004
       n_elements: 1
+      joint_armature_kgm2: 0.5
     - length_m: 1.0
       mass_per_length_kg_m: 0.36261833204060195
       youngs_modulus_Pa: 70.0e9
@@ -40,6 +46,7 @@ robot:
       tip_mass_kg: 1.5             # joint-3 actuator
       tip_inertia_kgm2: 0.003
       n_elements: 1
+      joint_armature_kgm2: 0.3
     - length_m: 1.0
       mass_per_length_kg_m: 0.36261833204060195
       youngs_modulus_Pa: 70.0e9
@@ -47,6 +54,7 @@ robot:
       tip_mass_kg: 1.0             # gripper
       tip_inertia_kgm2: 0.002
       n_elements: 1
+      joint_armature_kgm2: 0.1
 
   geometric_stiffening: true
   # Stiffness-proportional (Rayleigh beta) damping D = beta K gives a modal damping ratio

@@ -494,6 +494,9 @@ class LinkConfig(Section):
     n_elements: int = param("number of beam finite elements", "", "positive", default=1)
 
     @property
+    joint_armature_kgm2: float = param(
+        "reflected rotor inertia of the motor driving this link's joint (rotor inertia x gear "
+        "ratio^2), on the joint coordinate like MuJoCo's armature", "kg m^2", "nonnegative", default=0.0)
     def EI_Nm2(self) -> float:  # noqa: N802 - engineering symbol
         """Bending stiffness E I (N m^2)."""
         return self.youngs_modulus_Pa * self.cross_section.second_moment_m4

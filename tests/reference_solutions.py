@@ -452,6 +452,11 @@ def rigid_chain_mass_matrix(base_mass, base_inertia, mount_xy, links: Sequence, 
     M = np.zeros((n, n))
     for m, inertia, _p, Jv, Jw in rigid_chain_bodies(base_mass, base_inertia, mount_xy, links, q):
         M += m * Jv.T @ Jv + inertia * np.outer(Jw, Jw)
+    for i, link in enumerate(links):
+        # joint armature (reflected rotor inertia B_i): kinetic energy 1/2 B_i theta_i_dot^2 of the
+        # rotor's spin relative to its stator, MuJoCo's "armature"; it is not a body's absolute spin,
+        # so it adds to the joint diagonal only and not to the momentum below
+        M[3 + i, 3 + i] += _link_value(link, "joint_armature_kgm2")
     return M
 
 

@@ -318,7 +318,7 @@ def test_link_properties_match_config():
             E = lk["youngs_modulus_Pa"]
             assert p["EI_Nm2"] == pytest.approx(E * I, rel=1e-12)
             assert p["EA_N"] == pytest.approx(E * A, rel=1e-12)
-            for key in ("length_m", "mass_per_length_kg_m", "tip_mass_kg", "tip_inertia_kgm2"):
+            for key in ("length_m", "mass_per_length_kg_m", "tip_mass_kg", "tip_inertia_kgm2", "joint_armature_kgm2"):
                 assert p[key] == pytest.approx(float(lk.get(key, 0.0)), rel=1e-15, abs=0.0)
 
 

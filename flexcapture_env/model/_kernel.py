@@ -6,7 +6,7 @@ implicit-midpoint step with its Newton iteration runs inside one compiled call.
 Tests check it against ``equations.py`` to round-off. Layout of the packed parameters:
 
     fpar = [m0, I0, mount_x, mount_y, geometric_stiffening (0/1), beta_s,
-            then per link: L, rhoA, EI, EA, m_tip, J_tip]
+            then per link: L, rhoA, EI, EA, m_tip, J_tip, B_armature]
     ipar = [n_links, n_dof, n_elements[0..n-1], flex_offset[0..n-1]]
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ from flexcapture_env.model.beam import GAUSS_W, GAUSS_XI
 _GXI = np.ascontiguousarray(GAUSS_XI)
 _GW = np.ascontiguousarray(GAUSS_W)
 _N_BASE = 3
-_N_LINK_PAR = 6
+_N_LINK_PAR = 7
 _N_HEAD = 6
 
 #: Per-simulation scratch of the AVF step: Newton matrix (LU), its pivots, and the
@@ -195,6 +195,9 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
         sp = np.sin(phi)
         g_idx[ng] = _N_BASE + link
         ng += 1
+        if want_M:
+            # armature: reflected rotor inertia on the joint coordinate (T = 1/2 B theta_dot^2)
+            M[_N_BASE + link, _N_BASE + link] += _link_par(fpar, link, 6)
         # link moments
         m_tot = 0.0
         Sx = 0.0

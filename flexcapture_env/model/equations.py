@@ -36,7 +36,11 @@ the tip rotary inertias J_i turning at phi_i_dot + psi_tip_i_dot. With r_dot_k =
     dT/dq = sum_k m_k (dJ_k/dt)^T r_dot_k
 
 (g_b is the constant 0/1 row that sums the angle coordinates turning body b, so rotary
-inertias add nothing to c). dM/dt - 2C = sum m (dJ^T J - J^T dJ) is skew-symmetric, and
+inertias add nothing to c). Each joint motor adds its armature B_i (rotor inertia times gear
+ratio squared) as T_i = 1/2 B_i theta_i_dot^2 (the usual reflected-inertia model, MuJoCo's
+``armature``): the rotor's spin relative to its stator is kept, its tiny absolute spin with
+the link is neglected, so it enters M on the joint diagonal only and, being invariant under
+the base symmetries, leaves the momentum first integrals - the bodies' p and L_z - intact. dM/dt - 2C = sum m (dJ^T J - J^T dJ) is skew-symmetric, and
 Lagrange's equations, paper eq. 2, read
 
     M(q) q_ddot + c(q, q_dot) + dV/dq + D q_dot = Q = [F_base; tau; 0] + J_ee^T F_h,
@@ -184,6 +188,8 @@ def mass_matrix(par, q):
         M += m * J.T @ J
     for inertia, g in rotary_inertias(par):
         M += inertia * np.outer(g, g)
+    for link in range(par.n_links):
+        M[par.joint_index(link), par.joint_index(link)] += par.joint_armature_kgm2[link]
     return M
 
 

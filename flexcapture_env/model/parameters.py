@@ -38,6 +38,7 @@ class RobotParameters:
     tip_mass_kg: np.ndarray
     tip_inertia_kgm2: np.ndarray
     n_elements: np.ndarray  # int
+    joint_armature_kgm2: np.ndarray
     base_mass_kg: float
     base_inertia_kgm2: float
     joint1_mount_m: np.ndarray  # (2,) in the base frame
@@ -80,6 +81,7 @@ class RobotParameters:
             n_elements=np.array(
                 [int(n_elements) if n_elements is not None else lk.n_elements for lk in links], dtype=np.int64
             ),
+            joint_armature_kgm2=np.array([lk.joint_armature_kgm2 for lk in links], dtype=float),
             base_mass_kg=float(robot.base.mass_kg),
             base_inertia_kgm2=float(robot.base.inertia_kgm2),
             joint1_mount_m=np.array(robot.base.joint1_mount_m, dtype=float),
@@ -97,6 +99,7 @@ class RobotParameters:
                 self.EA_N,
                 self.tip_mass_kg,
                 self.tip_inertia_kgm2,
+                self.joint_armature_kgm2,
             ]
         )
         fpar = np.concatenate(

@@ -90,6 +90,7 @@ class FlexibleSpaceRobot:
             "EA_N": float(p.EA_N[i]),
             "tip_mass_kg": float(p.tip_mass_kg[i]),
             "tip_inertia_kgm2": float(p.tip_inertia_kgm2[i]),
+            "joint_armature_kgm2": float(p.joint_armature_kgm2[i]),
             "n_elements": int(p.n_elements[i]),
         }
 
@@ -268,6 +269,21 @@ class FlexibleSpaceRobot:
     def link_shape(self, q, link: int, n_points: int = 20) -> np.ndarray:
         """(n_points, 2) points along the deformed link, from its joint to its tip."""
         return np.array([self.point_on_link(q, link, s) for s in np.linspace(0, self.params.length_m[link], n_points)])
+
+    # ------------------------------------------------- free-floating kinematics
+    def generalized_jacobian(self, q, include_flex: bool = False, rows: int = 3):
+        """Generalized Jacobian J* (rows, n_joints) of the end-effector under zero momentum
+        (Umetani & Yoshida 1989); with ``include_flex`` also its flexible part J*_f.
+        See ``flexcapture_env.model.momentum``."""
+        from flexcapture_env.model import momentum
+
+        return momentum.generalized_jacobian(self, self._q(q), include_flex=include_flex, rows=rows)
+
+    def base_velocity(self, q, qd_joint, qd_flex=None):
+        """Base velocity (x0_dot, y0_dot, theta0_dot) of eq. 6 at zero momentum."""
+        from flexcapture_env.model import momentum
+
+        return momentum.base_velocity(self, self._q(q), qd_joint, qd_flex)
 
     # ------------------------------------------------------------ modal
     def _free_indices(self, fixed: Sequence[int] | None) -> np.ndarray:

@@ -25,6 +25,7 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from flexcapture_env.model import _kernel
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.sim.stepper import SimulationDiverged, Stepper
 
