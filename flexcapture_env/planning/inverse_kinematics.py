@@ -1,0 +1,244 @@
+"""Inverse kinematics at knot points along the free-floating motion (paper section II.E, phase 3).
+
+Why the IK is integrated, not solved point by point
+---------------------------------------------------
+With zero momentum the base moves as the joints move (eq. 6). Its position follows the fixed
+system centre of mass, but its attitude theta0 is non-holonomic: the base pose at a knot depends
+on the whole joint path taken to it, so "the" joint angles that put the hand on a knot are only
+defined together with the motion from the start. We therefore integrate the zero-momentum
+kinematics of the rigid planning model (flexible coordinates q_f = 0 throughout, as the paper
+plans with the undeformed arm, section III.A) along the Cartesian line p(s) = p0 + s (p1 - p0),
+s in [0, 1], by resolved rate:
+
+    d theta / ds = A(q)^-1 [ dp/ds + k_e (p(s) - p_ee(q)) ; c(q, s) ],     d q_b / ds = B_j(q) d theta / ds,
+
+with B_j = -M_bb^-1 M_bj (eq. 6) and the task matrix A and extra rows c chosen by the mode:
+
+* ``"reactionless"`` (needs >= 3 joints; ``three_link``): A = [J*_xy; a_j], c = 0. The third row
+  a_j theta_dot = theta0_dot = 0 picks, among the one-parameter family of joint motions that move
+  the hand along the line, the one in the reaction null space: zero base attitude change. This is
+  the rule for choosing among the multiple solutions of the redundant arm.
+* ``"generalized_jacobian"``: A = J* (Umetani-Yoshida). With 2 joints (``paper_2link``) only the
+  position rows, A = J*_xy: the solution is unique given continuity, i.e. the elbow branch of the
+  start configuration is kept (a branch change would have to pass the singularity det J* = 0,
+  which is refused). With 3 joints the hand-angle row is added (A = J*, c = k_e (angle0 - angle)),
+  holding the hand orientation constant as the paper does, and the base rotates freely.
+* ``"fixed_base"`` (only for the naive comparison plan): the IK a fixed-base robot would use,
+  A = J_ee,j (hand-angle row added with 3 joints), B_j = 0: the base is assumed not to move.
+
+Because the kinematics are driftless, the joint path depends on s only, not on the timing, so the
+integration runs in s (adaptive DOP853, rtol 1e-10, knot interval by knot interval; feedback gain
+k_e = 10 per unit s). At every knot the residual hand error is removed by Newton steps with the same A
+(each a small free-floating move: joints by delta, base by B_j delta), to below ``tol`` (1e-10 m by
+default), so the knots are hit to far better than 1e-6 m. A singular A (condition number over
+``MAX_CONDITION``) along the way means the target is out of reach along the line (or the
+reactionless path meets an algorithmic singularity) and raises ``ValueError``.
+
+``predict_base_motion`` integrates the same base kinematics along a GIVEN joint path, e.g. the
+naive joint-interpolated move, to predict the base pose it produces.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Callable
+
+import numpy as np
+
+from scipy.integrate import solve_ivp
+
+from flexcapture_env.model.momentum import NotRedundantError, free_floating_maps
+from flexcapture_env.planning.trig_spline import CartesianTrigSpline
+
+if TYPE_CHECKING:
+    from flexcapture_env.model.robot import FlexibleSpaceRobot
+
+#: Modes of the free-floating plan.
+MODES = ("reactionless", "generalized_jacobian")
+#: ... plus the naive fixed-base IK (base assumed not to move), for the comparison plan.
+IK_MODES = MODES + ("fixed_base",)
+#: Position/angle error feedback gain of the resolved-rate integration [1 per unit path parameter].
+ERROR_GAIN = 10.0
+#: Condition number of the task matrix beyond which the path is declared singular / out of reach.
+MAX_CONDITION = 1e4
+NEWTON_MAX_ITER = 20
+#: Tolerances of the adaptive integration in path parameter [rad, m].
+RTOL, ATOL = 1e-10, 1e-12
+
+
+@dataclass(frozen=True)
+class FreeFloatingIK:
+    """Joint angles and predicted base poses at the knots, rigid planning model (q_f = 0).
+
+    :param mode: see the module docstring.
+    :param knot_s: path parameters of the knots, shape (K,).
+    :param joint_angles: (K, n_joints) [rad].
+    :param joint_slopes: d theta / ds at the knots, (K, n_joints) [rad per unit s].
+    :param base_poses: predicted (x0 [m], y0 [m], theta0 [rad]) at the knots, (K, 3).
+    :param end_effector: predicted hand pose (x, y, angle) at the knots, (K, 3).
+    :param position_error_m: |p(s_k) - p_ee| after the Newton polish, (K,) [m].
+    """
+
+    mode: str
+    knot_s: np.ndarray
+    joint_angles: np.ndarray
+    joint_slopes: np.ndarray
+    base_poses: np.ndarray
+    end_effector: np.ndarray
+    position_error_m: np.ndarray
+
+
+def rigid_configuration(robot: FlexibleSpaceRobot, base_pose, joint_angles) -> np.ndarray:
+    """q with the given base pose and joint angles and the links undeformed (q_f = 0)."""
+    q = np.zeros(robot.n_dof)
+    q[robot.base_slice] = base_pose
+    q[robot.joint_slice] = joint_angles
+    return q
+
+
+class _Task:
+    """Resolved-rate right-hand side of the module docstring for one mode and one path."""
+
+    def __init__(self, robot: FlexibleSpaceRobot, path: CartesianTrigSpline, mode: str):
+        if mode not in IK_MODES:
+            raise ValueError(f"mode must be one of {IK_MODES}, got {mode!r}")
+        n = robot.n_joints
+        if n < 2:
+            raise ValueError(f"a 2D hand path needs at least 2 joints, the robot has {n}")
+        if mode == "reactionless" and n < 3:
+            raise NotRedundantError(
+                f"mode 'reactionless' needs at least 3 joints (2D hand path + base attitude), the robot has {n}; "
+                "use mode='generalized_jacobian' (the base then rotates)"
+            )
+        self.robot, self.path, self.mode = robot, path, mode
+        self.hold_angle = mode in ("generalized_jacobian", "fixed_base") and n >= 3
+        self.n = n
+
+    def system(self, q: np.ndarray, s: float):
+        """(A, feed-forward d(task)/ds, task error, B_j) at configuration q and path parameter s."""
+        pose = self.robot.end_effector(q)
+        if self.mode == "fixed_base":
+            J, B_j = self.robot.end_effector_jacobian(q)[:, self.robot.joint_slice], np.zeros((3, self.n))
+        else:
+            maps = free_floating_maps(self.robot, q)
+            J, B_j = maps.J_star, maps.B_j
+        rows, feed, error = [J[:2]], [self.path.displacement], [self.path.point(s) - pose[:2]]
+        if self.mode == "reactionless":  # theta0_dot = a_j theta_dot = 0
+            rows.append(maps.attitude_joint_row[None, :])
+            feed.append([0.0])
+            error.append([0.0])
+        elif self.hold_angle:  # hand angle held at its start value
+            rows.append(J[2:3])
+            feed.append([0.0])
+            error.append([self.path.angle_rad - pose[2]])
+        return np.vstack(rows), np.concatenate(feed), np.concatenate(error), B_j
+
+    def solve(self, A: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+        cond = np.linalg.cond(A)
+        if not np.isfinite(cond) or cond > MAX_CONDITION:
+            raise ValueError(
+                f"target out of reach along the straight hand path: the {self.mode} task matrix is singular "
+                f"(condition number {cond:.3g}) at path parameter s = {s:.4f} "
+                f"(hand at {self.path.point(s)} m on the way to {self.path.end_xy} m)"
+            )
+        if A.shape[0] == A.shape[1]:
+            return np.linalg.solve(A, b)
+        return np.linalg.pinv(A) @ b  # more joints than task rows: minimum-norm rates
+
+    def rates(self, x: np.ndarray, s: float, gain: float = ERROR_GAIN) -> np.ndarray:
+        """d(q_b, theta)/ds at state x = (q_b, theta)."""
+        A, feed, error, B_j = self.system(rigid_configuration(self.robot, x[:3], x[3:]), s)
+        dtheta = self.solve(A, feed + gain * error, s)
+        return np.concatenate([B_j @ dtheta, dtheta])
+
+    def polish(self, x: np.ndarray, s: float, tol: float) -> tuple[np.ndarray, float]:
+        """Newton steps on the task error until it is below tol; returns (x, hand error [m])."""
+        x = x.copy()
+        for _ in range(NEWTON_MAX_ITER):
+            A, _, error, B_j = self.system(rigid_configuration(self.robot, x[:3], x[3:]), s)
+            if np.linalg.norm(error) < tol:
+                return x, float(np.linalg.norm(error[:2]))
+            delta = self.solve(A, error, s)
+            x += np.concatenate([B_j @ delta, delta])
+        raise ValueError(f"inverse kinematics did not converge at s = {s:.4f}: task error {np.linalg.norm(error):.3g}")
+
+
+def _integrate(f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, s0: float, s1: float) -> np.ndarray:
+    """x(s1) from dx/ds = f(x, s), x(s0) = x: adaptive DOP853 (steps shrink where the rates grow)."""
+    sol = solve_ivp(lambda s, y: f(y, s), (s0, s1), x, method="DOP853", rtol=RTOL, atol=ATOL)
+    if not sol.success:
+        raise ValueError(f"zero-momentum kinematics integration failed between s = {s0:.4f} and {s1:.4f}: {sol.message}")
+    return sol.y[:, -1]
+
+
+def _check_knots(knot_s) -> np.ndarray:
+    s = np.asarray(knot_s, dtype=float)
+    if s.ndim != 1 or s.size < 2 or s[0] != 0.0 or s[-1] != 1.0 or np.any(np.diff(s) <= 0):
+        raise ValueError("knot_s must be a 1-D array increasing strictly from 0 to 1 (at least 2 knots)")
+    return s
+
+
+def solve_ik_along_path(
+    robot: FlexibleSpaceRobot,
+    q0,
+    path: CartesianTrigSpline,
+    knot_s,
+    mode: str = "reactionless",
+    tol: float = 1e-10,
+) -> FreeFloatingIK:
+    """Joint angles and base poses at the knots of ``path`` under zero momentum (module docstring).
+
+    :param mode: ``"reactionless"``, ``"generalized_jacobian"`` or ``"fixed_base"`` (module docstring).
+    :param q0: start configuration (n_dof,); its flexible coordinates are ignored (q_f = 0).
+    :param path: the hand path; its start must be the hand position of q0 (rigid).
+    :param knot_s: increasing path parameters from 0 to 1.
+    :param tol: hand position (and angle) tolerance of the knot polish [m, rad].
+    :raises ValueError: out of reach / singular along the path, bad input.
+    """
+    q0 = robot._q(q0)
+    knot_s = _check_knots(knot_s)
+    task = _Task(robot, path, mode)
+    q_start = rigid_configuration(robot, q0[robot.base_slice], q0[robot.joint_slice])
+    start_error = np.linalg.norm(robot.end_effector(q_start)[:2] - path.start_xy)
+    if start_error > 1e-9:
+        raise ValueError(f"path must start at the hand position of q0 (rigid); it is {start_error:.3g} m away")
+    x = np.concatenate([q_start[robot.base_slice], q_start[robot.joint_slice]])
+    states, errors = [x], [0.0]
+    for s_a, s_b in zip(knot_s[:-1], knot_s[1:]):
+        x = _integrate(task.rates, x, s_a, s_b)
+        x, err = task.polish(x, s_b, tol)
+        states.append(x)
+        errors.append(err)
+    states = np.array(states)
+    slopes = np.array([task.rates(xk, sk, gain=0.0)[3:] for xk, sk in zip(states, knot_s)])
+    poses = np.array([robot.end_effector(rigid_configuration(robot, xk[:3], xk[3:])) for xk in states])
+    return FreeFloatingIK(mode, knot_s, states[:, 3:], slopes, states[:, :3], poses, np.array(errors))
+
+
+def predict_base_motion(
+    robot: FlexibleSpaceRobot,
+    q0,
+    joint_path: Callable[[float, int], np.ndarray],
+    s_grid,
+) -> np.ndarray:
+    """Base poses (len(s_grid), 3) produced by a given joint path under zero momentum (rigid model).
+
+    :param q0: start configuration; only its base pose is used (the joints come from joint_path).
+    :param joint_path: ``joint_path(s, derivative)`` -> theta(s) (derivative 0) or d theta/ds (1),
+        e.g. ``JointSpline.of_path``; its value at s_grid[0] must be the joints of q0.
+    :param s_grid: increasing path parameters.
+    """
+    q0 = robot._q(q0)
+    s_grid = np.asarray(s_grid, dtype=float)
+    if s_grid.ndim != 1 or s_grid.size < 1 or np.any(np.diff(s_grid) <= 0):
+        raise ValueError("s_grid must be a 1-D increasing array")
+
+    def rate(base: np.ndarray, s: float) -> np.ndarray:
+        q = rigid_configuration(robot, base, joint_path(s, 0))
+        return free_floating_maps(robot, q).B_j @ joint_path(s, 1)
+
+    base = q0[robot.base_slice].copy()
+    out = [base]
+    for s_a, s_b in zip(s_grid[:-1], s_grid[1:]):
+        base = _integrate(rate, base, s_a, s_b)
+        out.append(base)
+    return np.array(out)
