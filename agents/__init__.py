@@ -1,0 +1,1 @@
+"""Agents layer: the ``flexcapture`` command line (simulation, baseline, training, evaluation)."""
