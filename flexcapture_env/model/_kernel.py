@@ -6,6 +6,7 @@ implicit-midpoint step with its Newton iteration runs inside one compiled call.
 Tests check it against ``equations.py`` to round-off. Layout of the packed parameters:
 
     fpar = [m0, I0, mount_x, mount_y, geometric_stiffening (0/1), beta_s,
+            payload mass, payload inertia, payload offset x, y (in the last tip body's frame),
             then per link: L, rhoA, EI, EA, m_tip, J_tip, B_armature]
     ipar = [n_links, n_dof, n_elements[0..n-1], flex_offset[0..n-1]]
 """
@@ -22,7 +23,7 @@ _GXI = np.ascontiguousarray(GAUSS_XI)
 _GW = np.ascontiguousarray(GAUSS_W)
 _N_BASE = 3
 _N_LINK_PAR = 7
-_N_HEAD = 6
+_N_HEAD = 10
 
 #: Per-simulation scratch of the AVF step: Newton matrix (LU), its pivots, and the
 #: acceleration estimate of the predictor.
@@ -80,6 +81,115 @@ def _assemble_coriolis(C, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate, nf
         for j in range(nfl):
             C[ia, f0 + j] += phid * (Y[j] - (pax * U[j, 0] + pay * U[j, 1]))
             C[f0 + j, ia] += Z[j] - (U[j, 0] * (-r_rate[a, 1]) + U[j, 1] * r_rate[a, 0])
+
+
+@njit(cache=True)
+def _assemble_link(M, c, dTdq, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate, nfl, f0,
+                   U, W, Y, Z, m_tot, Sx, Sy, Q2, Ax, Ay, B, Px, Py, R1, phid):
+    """Add one link's (or the payload's) rigid-column blocks of M, C, c and dT/dq from its mass
+    moments; see ``_chain``. The flexible-flexible blocks are added point by point there."""
+    want_M = (want & 1) != 0
+    want_c = (want & 2) != 0
+    want_T = (want & 4) != 0
+    want_C = (want & 16) != 0
+    if want_M:
+        for a in range(nt):
+            ia = t_idx[a]
+            dax = t_dir[a, 0]
+            day = t_dir[a, 1]
+            for b in range(nt):
+                M[ia, t_idx[b]] += m_tot * (dax * t_dir[b, 0] + day * t_dir[b, 1])
+            for b in range(nr):
+                # d . E (S - m p) ; E v = (-v_y, v_x)
+                gx = Sx - m_tot * r_piv[b, 0]
+                gy = Sy - m_tot * r_piv[b, 1]
+                val = dax * (-gy) + day * gx
+                M[ia, r_idx[b]] += val
+                M[r_idx[b], ia] += val
+            for j in range(nfl):
+                val = dax * U[j, 0] + day * U[j, 1]
+                M[ia, f0 + j] += val
+                M[f0 + j, ia] += val
+        for a in range(nr):
+            ia = r_idx[a]
+            pax = r_piv[a, 0]
+            pay = r_piv[a, 1]
+            for b in range(nr):
+                pbx = r_piv[b, 0]
+                pby = r_piv[b, 1]
+                M[ia, r_idx[b]] += Q2 - (pax + pbx) * Sx - (pay + pby) * Sy + m_tot * (pax * pbx + pay * pby)
+            for j in range(nfl):
+                # W_j - (E p) . U_j
+                val = W[j] - (-pay * U[j, 0] + pax * U[j, 1])
+                M[ia, f0 + j] += val
+                M[f0 + j, ia] += val
+    if want_C:
+        _assemble_coriolis(C, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate, nfl, f0, U, Y, Z,
+                           m_tot, Sx, Sy, Px, Py, R1, phid)
+    if want_c:
+        for a in range(nt):
+            c[t_idx[a]] += t_dir[a, 0] * Ax + t_dir[a, 1] * Ay
+        for a in range(nr):
+            c[r_idx[a]] += B - (-r_piv[a, 1] * Ax + r_piv[a, 0] * Ay)
+    if want_T:
+        for a in range(nt):
+            dTdq[t_idx[a]] += t_rate[a, 0] * Px + t_rate[a, 1] * Py
+        for a in range(nr):
+            # -(E p_dot) . P
+            dTdq[r_idx[a]] -= -r_rate[a, 1] * Px + r_rate[a, 0] * Py
+
+
+@njit(cache=True)
+def _payload(fpar, q, qd, M, c, dTdq, mom, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate,
+             tip, phi, phid, cp, sp, tip_rx, tip_ry, tip_vx, tip_vy, tip_ax, tip_ay, ng, g_idx, f0, U, W, Y, Z):
+    """A rigid payload held by the hand (a grasped target): mass fpar[6] with its centre of mass at
+    the offset (fpar[8], fpar[9]) in the frame of the last tip body (angle phi + psi_tip), and
+    inertia fpar[7] about it. Its frame adds the tip's u, v (translations) and psi (rotation
+    about the tip) to the last link's contributors; it is assembled as a rigid link with one point."""
+    for k in range(2):
+        dx = cp if k == 0 else -sp
+        dy = sp if k == 0 else cp
+        t_idx[nt + k] = tip + k
+        t_dir[nt + k, 0] = dx
+        t_dir[nt + k, 1] = dy
+        t_rate[nt + k, 0] = -phid * dy
+        t_rate[nt + k, 1] = phid * dx
+    r_idx[nr] = tip + 2
+    r_piv[nr, 0] = tip_rx
+    r_piv[nr, 1] = tip_ry
+    r_rate[nr, 0] = tip_vx
+    r_rate[nr, 1] = tip_vy
+    php = phi + q[tip + 2]
+    phpd = phid + qd[tip + 2]
+    c2 = np.cos(php)
+    s2 = np.sin(php)
+    wx = c2 * fpar[8] - s2 * fpar[9]
+    wy = s2 * fpar[8] + c2 * fpar[9]
+    rx = tip_rx + wx
+    ry = tip_ry + wy
+    vx = tip_vx - phpd * wy
+    vy = tip_vy + phpd * wx
+    ax = tip_ax - phpd * phpd * wx
+    ay = tip_ay - phpd * phpd * wy
+    m = fpar[6]
+    if (want & 8) != 0:
+        mom[0] += m * vx
+        mom[1] += m * vy
+        mom[2] += m * (rx * vy - ry * vx)
+    _assemble_link(M, c, dTdq, C, want, nt + 2, t_idx, t_dir, t_rate, nr + 1, r_idx, r_piv, r_rate, 0, f0,
+                   U, W, Y, Z, m, m * rx, m * ry, m * (rx * rx + ry * ry), m * ax, m * ay,
+                   m * (-ry * ax + rx * ay), m * vx, m * vy, m * (rx * vx + ry * vy), phpd)
+    I_p = fpar[7]
+    if I_p != 0.0:
+        if (want & 1) != 0:
+            for a in range(ng):
+                for b in range(ng):
+                    M[g_idx[a], g_idx[b]] += I_p
+        if (want & 8) != 0:
+            wt = 0.0
+            for a in range(ng):
+                wt += qd[g_idx[a]]
+            mom[2] += I_p * wt
 
 
 @njit(cache=True)
@@ -311,51 +421,8 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
             mom[0] += Px
             mom[1] += Py
         # assembly over the link's rigid columns
-        if want_M:
-            for a in range(nt):
-                ia = t_idx[a]
-                dax = t_dir[a, 0]
-                day = t_dir[a, 1]
-                for b in range(nt):
-                    M[ia, t_idx[b]] += m_tot * (dax * t_dir[b, 0] + day * t_dir[b, 1])
-                for b in range(nr):
-                    # d . E (S - m p) ; E v = (-v_y, v_x)
-                    gx = Sx - m_tot * r_piv[b, 0]
-                    gy = Sy - m_tot * r_piv[b, 1]
-                    val = dax * (-gy) + day * gx
-                    M[ia, r_idx[b]] += val
-                    M[r_idx[b], ia] += val
-                for j in range(nfl):
-                    val = dax * U[j, 0] + day * U[j, 1]
-                    M[ia, f0 + j] += val
-                    M[f0 + j, ia] += val
-            for a in range(nr):
-                ia = r_idx[a]
-                pax = r_piv[a, 0]
-                pay = r_piv[a, 1]
-                for b in range(nr):
-                    pbx = r_piv[b, 0]
-                    pby = r_piv[b, 1]
-                    M[ia, r_idx[b]] += Q2 - (pax + pbx) * Sx - (pay + pby) * Sy + m_tot * (pax * pbx + pay * pby)
-                for j in range(nfl):
-                    # W_j - (E p) . U_j
-                    val = W[j] - (-pay * U[j, 0] + pax * U[j, 1])
-                    M[ia, f0 + j] += val
-                    M[f0 + j, ia] += val
-        if want_C:
-            _assemble_coriolis(C, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate, nfl, f0, U, Y, Z,
-                               m_tot, Sx, Sy, Px, Py, R1, phid)
-        if want_c:
-            for a in range(nt):
-                c[t_idx[a]] += t_dir[a, 0] * Ax + t_dir[a, 1] * Ay
-            for a in range(nr):
-                c[r_idx[a]] += B - (-r_piv[a, 1] * Ax + r_piv[a, 0] * Ay)
-        if want_T:
-            for a in range(nt):
-                dTdq[t_idx[a]] += t_rate[a, 0] * Px + t_rate[a, 1] * Py
-            for a in range(nr):
-                # -(E p_dot) . P
-                dTdq[r_idx[a]] -= -r_rate[a, 1] * Px + r_rate[a, 0] * Py
+        _assemble_link(M, c, dTdq, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate, nfl, f0,
+                       U, W, Y, Z, m_tot, Sx, Sy, Q2, Ax, Ay, B, Px, Py, R1, phid)
         # tip rotary inertia turns with phi + psi_tip
         tip = f0 + 3 * (n_el - 1)
         g_idx[ng] = tip + 2
@@ -400,6 +467,10 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
                 ee[3 + n_dof + ia] += dy
                 ee[3 + 2 * n_dof + ia] += -phid * dy
                 ee[3 + 3 * n_dof + ia] += phid * dx
+            if fpar[6] != 0.0 or fpar[7] != 0.0:
+                _payload(fpar, q, qd, M, c, dTdq, mom, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv,
+                         r_rate, tip, phi, phid, cp, sp, tip_rx, tip_ry, tip_vx, tip_vy, tip_ax, tip_ay,
+                         ng, g_idx, f0, U, W, Y, Z)
         else:
             # the next frame: the tip's translations and rotations join the chain
             for k in range(2):

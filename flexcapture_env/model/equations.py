@@ -29,7 +29,9 @@ Dynamics
 The kinetic energy is a sum over mass points: the base (m0 at r0, inertia I0 turning at
 theta0_dot), each link's distributed mass rho A at the 4 Gauss points of every element
 (exact: the integrand is a degree-6 polynomial), the lumped tip masses m_i at o_{i+1}, and
-the tip rotary inertias J_i turning at phi_i_dot + psi_tip_i_dot. With r_dot_k = J_k q_dot,
+the tip rotary inertias J_i turning at phi_i_dot + psi_tip_i_dot, and a payload held by the
+hand (a grasped target: a rigid point mass at an offset in the last tip body's frame, with its
+inertia). With r_dot_k = J_k q_dot,
 
     M = sum_k m_k J_k^T J_k + sum_b I_b g_b g_b^T                        (mass matrix)
     c = sum_k m_k J_k^T (dJ_k/dt) q_dot = C q_dot,  C = sum_k m_k J_k^T dJ_k/dt
@@ -159,18 +161,54 @@ def _angle_row(par: RobotParameters, link: int) -> np.ndarray:
     return g
 
 
+def tip_body_frame(par: RobotParameters, frame: FrameMotion, link: int, q, qd) -> FrameMotion:
+    """Frame of the body at the tip of ``link``: origin the deformed tip, angle phi + psi_tip."""
+    tip = par.tip_node_index(link)
+    o, o_rate, _, _ = _point(par, frame, link, par.length_m[link], q, qd)
+    R = rotation(frame.angle)
+    return FrameMotion(
+        origin=o,
+        origin_rate=o_rate,
+        angle=frame.angle + q[tip + 2],
+        angle_rate=frame.angle_rate + qd[tip + 2],
+        translations=frame.translations
+        + [(tip + k, R[:, k].copy(), frame.angle_rate * (E @ R[:, k])) for k in (0, 1)],
+        rotations=frame.rotations + [(tip + 2, o, o_rate)],
+    )
+
+
+def _rigid_point(par, frame: FrameMotion, offset):
+    """Position, velocity, J, J_dot of a point fixed at ``offset`` in a rigid frame."""
+    w = rotation(frame.angle) @ np.asarray(offset, dtype=float)
+    r = frame.origin + w
+    r_dot = frame.origin_rate + frame.angle_rate * (E @ w)
+    J = np.zeros((2, par.n_dof))
+    J_dot = np.zeros((2, par.n_dof))
+    for index, direction, direction_rate in frame.translations:
+        J[:, index] += direction
+        J_dot[:, index] += direction_rate
+    for index, pivot, pivot_rate in frame.rotations:
+        J[:, index] += E @ (r - pivot)
+        J_dot[:, index] += E @ (r_dot - pivot_rate)
+    return r, r_dot, J, J_dot
+
+
 def mass_points(par: RobotParameters, q: np.ndarray, qd: np.ndarray):
     """Yield (mass [kg], r, r_dot, J, J_dot) for every translational mass point."""
     base_J = np.zeros((2, par.n_dof))
     base_J[0, 0] = base_J[1, 1] = 1.0
     yield par.base_mass_kg, q[:2], qd[:2], base_J, np.zeros_like(base_J)
-    for link, frame in enumerate(link_frames(par, q, qd)):
+    frames = link_frames(par, q, qd)
+    for link, frame in enumerate(frames):
         n_el = int(par.n_elements[link])
         l = par.length_m[link] / n_el
         for element in range(n_el):
             for xi, w in zip(beam.GAUSS_XI, beam.GAUSS_W):
                 yield (par.mass_per_length_kg_m[link] * l * w, *_point(par, frame, link, (element + xi) * l, q, qd))
         yield (par.tip_mass_kg[link], *_point(par, frame, link, par.length_m[link], q, qd))
+    if par.payload_mass_kg:
+        hand = tip_body_frame(par, frames[-1], par.n_links - 1, q, qd)
+        yield (par.payload_mass_kg, *_rigid_point(par, hand, par.payload_offset_m))
 
 
 def rotary_inertias(par: RobotParameters):
@@ -180,6 +218,8 @@ def rotary_inertias(par: RobotParameters):
     yield par.base_inertia_kgm2, g0
     for link in range(par.n_links):
         yield par.tip_inertia_kgm2[link], _angle_row(par, link)
+    if par.payload_inertia_kgm2:
+        yield par.payload_inertia_kgm2, _angle_row(par, par.n_links - 1)
 
 
 def mass_matrix(par, q):

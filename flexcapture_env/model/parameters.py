@@ -44,6 +44,11 @@ class RobotParameters:
     joint1_mount_m: np.ndarray  # (2,) in the base frame
     geometric_stiffening: bool
     stiffness_damping_s: float
+    #: rigid payload held by the hand (a grasped target): mass [kg], inertia about its centre of
+    #: mass [kg m^2], centre-of-mass offset [m] in the frame of the last tip body
+    payload_mass_kg: float = 0.0
+    payload_inertia_kgm2: float = 0.0
+    payload_offset_m: tuple[float, float] = (0.0, 0.0)
 
     @property
     def n_links(self) -> int:
@@ -105,7 +110,8 @@ class RobotParameters:
         fpar = np.concatenate(
             [
                 [self.base_mass_kg, self.base_inertia_kgm2, self.joint1_mount_m[0], self.joint1_mount_m[1],
-                 1.0 if self.geometric_stiffening else 0.0, self.stiffness_damping_s],
+                 1.0 if self.geometric_stiffening else 0.0, self.stiffness_damping_s,
+                 self.payload_mass_kg, self.payload_inertia_kgm2, *self.payload_offset_m],
                 link_par.ravel(),
             ]
         )

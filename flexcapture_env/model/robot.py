@@ -10,6 +10,7 @@ instead (slow, for reading and cross-checking).
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -42,6 +43,21 @@ class FlexibleSpaceRobot:
         self.backend = backend
         self.fpar, self.ipar = self.params.packed()
         self.damping = _kernel.damping_matrix(self.fpar, self.ipar)
+
+    def with_payload(self, mass_kg: float, inertia_kgm2: float, offset_m) -> "FlexibleSpaceRobot":
+        """A copy of this robot whose hand rigidly holds a payload (a grasped target): mass [kg],
+        inertia about its centre of mass [kg m^2], centre-of-mass offset (x, y) [m] in the frame of
+        the last tip body (the hand frame of ``end_effector``)."""
+        offset = tuple(float(x) for x in np.asarray(offset_m, dtype=float).reshape(2))
+        if not (mass_kg >= 0 and inertia_kgm2 >= 0 and np.all(np.isfinite(offset))):
+            raise ValueError(f"payload needs mass >= 0, inertia >= 0 and a finite offset, got "
+                             f"{mass_kg}, {inertia_kgm2}, {offset}")
+        other = object.__new__(FlexibleSpaceRobot)
+        other.__dict__.update(self.__dict__)
+        other.params = dataclasses.replace(self.params, payload_mass_kg=float(mass_kg),
+                                           payload_inertia_kgm2=float(inertia_kgm2), payload_offset_m=offset)
+        other.fpar, other.ipar = other.params.packed()
+        return other
 
     # ----------------------------------------------------------------- layout
     @property
@@ -97,7 +113,8 @@ class FlexibleSpaceRobot:
     @property
     def total_mass_kg(self) -> float:
         p = self.params
-        return float(p.base_mass_kg + np.sum(p.mass_per_length_kg_m * p.length_m) + np.sum(p.tip_mass_kg))
+        return float(p.base_mass_kg + np.sum(p.mass_per_length_kg_m * p.length_m) + np.sum(p.tip_mass_kg)
+                     + p.payload_mass_kg)
 
     def zero_state(self) -> tuple[np.ndarray, np.ndarray]:
         """(q, qd): base at the origin, joints at the config's initial angles, links undeformed, at rest."""
