@@ -51,8 +51,10 @@ __all__ = [
     "BaseConfig",
     "Config",
     "ConfigError",
+    "ControlConfig",
     "CrossSection",
     "LinkConfig",
+    "ModelErrorConfig",
     "RobotConfig",
     "Section",
     "SimulationConfig",
@@ -492,11 +494,11 @@ class LinkConfig(Section):
     tip_inertia_kgm2: float = param("rotary inertia of the lumped tip body about z", "kg m^2",
                                     "nonnegative")
     n_elements: int = param("number of beam finite elements", "", "positive", default=1)
-
-    @property
     joint_armature_kgm2: float = param(
         "reflected rotor inertia of the motor driving this link's joint (rotor inertia x gear "
         "ratio^2), on the joint coordinate like MuJoCo's armature", "kg m^2", "nonnegative", default=0.0)
+
+    @property
     def EI_Nm2(self) -> float:  # noqa: N802 - engineering symbol
         """Bending stiffness E I (N m^2)."""
         return self.youngs_modulus_Pa * self.cross_section.second_moment_m4
@@ -559,6 +561,157 @@ class SimulationConfig(Section):
     t_final_s: float = param("duration of the demo run", "s", "positive", default=5.0)
 
 
+@dataclasses.dataclass(frozen=True)
+class ModelErrorConfig(Section):
+    """Model error of the controller's internal model (the plant stays the robot config).
+
+    The controller's estimated robot is the robot config with every mass and rotary inertia
+    (base, beams, tip bodies) multiplied by ``mass_scale`` and Young's modulus (so EI, EA and
+    the stiffness-proportional damping) by ``stiffness_scale``; see
+    ``flexcapture_env.control.estimated_model``. 1.0 and 1.0: the exact model.
+    """
+
+    mass_scale: float = param("factor on every mass and rotary inertia of the controller's model",
+                              "", "positive", default=1.0)
+    stiffness_scale: float = param("factor on Young's modulus of the controller's model",
+                                   "", "positive", default=1.0)
+
+
+#: Per-joint fields of :class:`ControlConfig`: one value per joint (checked against the robot).
+CONTROL_PER_JOINT_FIELDS = (
+    "joint_kp_1_s2",
+    "joint_kd_1_s",
+    "torque_limit_Nm",
+    "stabilization_kp_1_s2",
+    "stabilization_kd_1_s",
+    "vibration_damping_Nms_rad",
+    "pd_kp_Nm_rad",
+    "pd_kd_Nms_rad",
+)
+
+
+@dataclasses.dataclass(frozen=True, kw_only=True)
+class ControlConfig(Section):
+    """Gains of the baseline controllers (``flexcapture_env.control``; paper section III).
+
+    Joint tracking (computed torque, eq. 12-13): the joint error e = theta_d - theta obeys
+    e_dd + K_d e_d + K_p e = 0, diagonal gains per joint. Capture (eq. 17): the hand
+    position error e = x_ee - x_d obeys D_pc e_dd + K_dc e_d + K_pc e = F_h (F_h: force on the
+    hand), diagonal per Cartesian axis (x, y). Stabilisation (phase 5): the joints are held
+    by the computed torque with their own gains, plus a joint damping of the link vibration.
+    Per-joint tuples have one value per joint of the robot.
+    """
+
+    joint_kp_1_s2: tuple[float, ...] = param(
+        "computed-torque stiffness gain K_p per joint (eq. 12)", "1/s^2", "positive", min_len=1)
+    joint_kd_1_s: tuple[float, ...] = param(
+        "computed-torque damping gain K_d per joint (eq. 12)", "1/s", "positive", min_len=1)
+    torque_limit_Nm: tuple[float, ...] = param(
+        "actuator torque limit per joint (commands are clipped to +-limit)", "N m", "positive",
+        min_len=1)
+    capture_inertia_kg: tuple[float, float] = param(
+        "capture impedance inertia D_pc per axis x, y (eq. 17)", "kg", "positive")
+    capture_damping_Ns_m: tuple[float, float] = param(
+        "capture impedance damping K_dc per axis x, y (eq. 17)", "N s/m", "nonnegative")
+    capture_stiffness_N_m: tuple[float, float] = param(
+        "capture impedance stiffness K_pc per axis x, y (eq. 17)", "N/m", "nonnegative")
+    null_space_damping_1_s: float = param(
+        "joint-rate damping in the null space of the hand task (redundant arms)", "1/s",
+        "nonnegative", default=0.0)
+    stabilization_kp_1_s2: tuple[float, ...] = param(
+        "stabilisation: joint hold stiffness per joint", "1/s^2", "positive", min_len=1)
+    stabilization_kd_1_s: tuple[float, ...] = param(
+        "stabilisation: joint hold damping per joint", "1/s", "positive", min_len=1)
+    vibration_damping_Nms_rad: tuple[float, ...] | None = param(
+        "stabilisation: damping torque per unit flexible part of the joint rate, per joint "
+        "(keep below 2 M_red / dt, see flexcapture_env.control.capture; default none)",
+        "N m s/rad", "nonnegative", default=None)
+    pd_kp_Nm_rad: tuple[float, ...] | None = param(
+        "PD baseline stiffness per joint (default: K_p times the reduced joint inertia at the "
+        "initial configuration)", "N m/rad", "positive", default=None)
+    pd_kd_Nms_rad: tuple[float, ...] | None = param(
+        "PD baseline damping per joint (default: K_d times the reduced joint inertia at the "
+        "initial configuration)", "N m s/rad", "positive", default=None)
+    model_error: ModelErrorConfig = param(
+        "model error of the controller's internal model", default_factory=ModelErrorConfig)
+
+    def _check(self) -> None:
+        if (self.pd_kp_Nm_rad is None) != (self.pd_kd_Nms_rad is None):
+            missing = "pd_kd_Nms_rad" if self.pd_kd_Nms_rad is None else "pd_kp_Nm_rad"
+            raise ConfigError(": missing; pd_kp_Nm_rad and pd_kd_Nms_rad are given together",
+                              missing)
+        lengths = {
+            name: len(getattr(self, name))
+            for name in CONTROL_PER_JOINT_FIELDS
+            if getattr(self, name) is not None
+        }
+        expected = lengths["joint_kp_1_s2"]
+        for name, length in lengths.items():
+            if length != expected:
+                raise ConfigError(
+                    f" = {_show(getattr(self, name))}: expected {expected} values (one per "
+                    f"joint, as joint_kp_1_s2), got {length}",
+                    name,
+                )
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints the per-joint gains are given for."""
+        return len(self.joint_kp_1_s2)
+
+
+@dataclasses.dataclass(frozen=True)
+class TargetConfig(Section):
+    """The static target of the paper: a rigid free-floating body at rest in the orbit frame,
+    grasped at a cylindrical handle (a pin of ``handle_radius_m`` normal to the plane)."""
+
+    mass_kg: float = param("target mass", "kg", "positive")
+    inertia_kgm2: float = param("target inertia about z through its centre of mass", "kg m^2", "positive")
+    size_m: tuple[float, float] = param("target body width and height (drawing and the reach check)", "m",
+                                        "positive")
+    handle_position_m: tuple[float, float] = param(
+        "initial handle position in the inertial frame (the capture point)", "m")
+    handle_offset_m: tuple[float, float] = param(
+        "handle position in the target frame, from the target's centre of mass", "m")
+    handle_radius_m: float = param("handle (pin) radius", "m", "positive", default=0.01)
+    angle_rad: float = param("initial target attitude", "rad", default=0.0)
+    anchored: bool = param("hold the target fixed (infinite mass; tests)", default=False)
+
+
+@dataclasses.dataclass(frozen=True)
+class ContactConfig(Section):
+    """Compliant gripper-handle contact: Hunt-Crossley normal force with regularised Coulomb
+    friction (``flexcapture_env.model.contact``)."""
+
+    stiffness_N_m_exp: float = param("Hunt-Crossley stiffness k of F_n = k d^n (1 + chi d_dot)",
+                                     "N/m^n", "positive", default=2.0e5)
+    exponent: float = param("Hunt-Crossley exponent n (1.5: Hertz)", "", "positive", default=1.5)
+    damping_s_m: float = param("Hunt-Crossley damping factor chi", "s/m", "nonnegative", default=8.0)
+    friction_coefficient: float = param("Coulomb friction coefficient mu", "", "nonnegative", default=0.3)
+    friction_regularisation_m_s: float = param(
+        "slip speed at which friction reaches tanh(1) of mu F_n", "m/s", "positive", default=1e-3)
+    gripper_radius_m: float = param("radius of the gripper's contact surface at the hand point", "m",
+                                    "positive", default=0.02)
+    substeps: int = param("physics substeps per step while in contact (the force is held per substep)",
+                          "", "positive", default=20)
+
+
+@dataclasses.dataclass(frozen=True)
+class CaptureConfig(Section):
+    """When the grasp closes, and what counts as a failed capture."""
+
+    envelope_m: float = param("the gripper's jaws reach the handle when the gripper surface is within this "
+                              "gap of it (the capture envelope)", "m", "nonnegative", default=0.005)
+    closing_time_s: float = param("the jaws close when the handle has stayed in the envelope this long ...",
+                                  "s", "nonnegative", default=0.05)
+    max_relative_speed_m_s: float = param("... and the hand-handle relative speed is then below this", "m/s",
+                                          "positive", default=0.05)
+    max_contact_force_N: float = param("a contact force above this fails the capture", "N", "positive",
+                                       default=200.0)
+    escape_margin_m: float = param("the target has escaped when its handle is this far beyond the arm's "
+                                   "reach from joint 1", "m", "positive", default=0.2)
+
+
 @dataclasses.dataclass(frozen=True, kw_only=True)
 class Config(Section):
     """A complete FlexCapture configuration (the top level of a YAML file).
@@ -571,8 +724,20 @@ class Config(Section):
     description: str = param("free-text description", default="")
     robot: RobotConfig = param("the robot")
     simulation: SimulationConfig = param("time integration", default_factory=SimulationConfig)
+    control: ControlConfig | None = param("controller gains (optional)", default=None)
+    target: TargetConfig | None = param("the target to capture (optional)", default=None)
+    contact: ContactConfig = param("gripper-handle contact", default_factory=ContactConfig)
+    capture: CaptureConfig = param("grasp condition and failure limits", default_factory=CaptureConfig)
     source: str = param("where the configuration was read from", default=DICT_SOURCE,
                         internal=True, compare=False)
+
+    def _check(self) -> None:
+        if self.control is not None and self.control.n_joints != self.robot.n_links:
+            raise ConfigError(
+                f" = {_show(self.control.joint_kp_1_s2)}: expected {self.robot.n_links} values "
+                f"(one per joint of the robot), got {self.control.n_joints}",
+                "control.joint_kp_1_s2",
+            )
 
 
 # --------------------------------------------------------------------------------------------

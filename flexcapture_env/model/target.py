@@ -1,0 +1,78 @@
+"""The target: a rigid free-floating body in the plane (or anchored, infinite mass, for tests).
+
+State (x, y, theta) of its centre of mass and attitude, rates (vx, vy, omega). Its kinetic
+energy 1/2 m v^2 + 1/2 I omega^2 has a constant mass matrix, so under a force held over a step
+the update p1 = p0 + h F, q1 = q0 + h (v0 + v1)/2 is exact and has the structure of the
+robot's AVF step (p1 - p0 = h * force, q1 - q0 = h * mean velocity), which is what keeps the
+pair's total momentum across a contact.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexcapture_env.config import TargetConfig
+
+E = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+def rotation(angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s], [s, c]])
+
+
+@dataclass
+class TargetBody:
+    """A rigid target and its state; ``pose`` = (x, y, theta), ``velocity`` = (vx, vy, omega)."""
+
+    config: TargetConfig
+    pose: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    @classmethod
+    def at_rest(cls, config: TargetConfig, handle_position_m=None, angle_rad: float | None = None) -> "TargetBody":
+        """The target at rest with its handle at ``handle_position_m`` (default: the config's)."""
+        angle = config.angle_rad if angle_rad is None else float(angle_rad)
+        handle = np.asarray(config.handle_position_m if handle_position_m is None else handle_position_m, float)
+        com = handle - rotation(angle) @ np.asarray(config.handle_offset_m, float)
+        return cls(config, np.array([com[0], com[1], angle]), np.zeros(3))
+
+    @property
+    def anchored(self) -> bool:
+        return bool(self.config.anchored)
+
+    @property
+    def com(self) -> np.ndarray:
+        return self.pose[:2].copy()
+
+    def handle_point(self) -> np.ndarray:
+        return self.pose[:2] + rotation(self.pose[2]) @ np.asarray(self.config.handle_offset_m, float)
+
+    def point_velocity(self, point: np.ndarray) -> np.ndarray:
+        return self.velocity[:2] + self.velocity[2] * (E @ (np.asarray(point) - self.pose[:2]))
+
+    def momentum(self) -> np.ndarray:
+        """(p_x, p_y, L_z about the inertial origin); zero when anchored."""
+        if self.anchored:
+            return np.zeros(3)
+        m, I = self.config.mass_kg, self.config.inertia_kgm2
+        p = m * self.velocity[:2]
+        return np.array([p[0], p[1], self.pose[0] * p[1] - self.pose[1] * p[0] + I * self.velocity[2]])
+
+    def kinetic_energy(self) -> float:
+        if self.anchored:
+            return 0.0
+        m, I = self.config.mass_kg, self.config.inertia_kgm2
+        return 0.5 * m * float(self.velocity[:2] @ self.velocity[:2]) + 0.5 * I * self.velocity[2] ** 2
+
+    def advance(self, force: np.ndarray, point: np.ndarray, h: float) -> None:
+        """Apply ``force`` [N] at ``point`` [m] for ``h`` seconds (held constant)."""
+        if self.anchored:
+            return
+        m, I = self.config.mass_kg, self.config.inertia_kgm2
+        r = np.asarray(point) - self.pose[:2]
+        torque = r[0] * force[1] - r[1] * force[0]
+        v0 = self.velocity.copy()
+        self.velocity = v0 + h * np.array([force[0] / m, force[1] / m, torque / I])
+        self.pose = self.pose + 0.5 * h * (v0 + self.velocity)

@@ -1,0 +1,266 @@
+"""``CaptureWorld``: the robot, the target and the contact between them, stepped together.
+
+Each physics step of ``dt`` either
+
+* advances robot and target apart, when the gap is too wide to close within the rest of
+  the call (the whole remainder then runs in one compiled ``Stepper.advance``), or
+* near or in contact, splits the step into ``contact.substeps`` substeps; in each the contact
+  force (``model.contact``) is evaluated at the substep start and held: it enters the robot's
+  eq. 2 as J_ee^T [F; (p* - p_e) x F] (the paper's F_h through the end-effector Jacobian) and
+  acts as -F at the same point p* on the target. The pair is internal, so total momentum is
+  kept up to the splitting error, O(h_sub^2) per substep. Before each contact step the
+  linearised contact frequency is checked against the substep: a contact too stiff for it
+  raises ``ContactTooStiff`` naming the numbers, instead of diverging.
+
+The grasp closes when the handle has stayed within ``capture.envelope_m`` of the gripper for
+the jaws' ``capture.closing_time_s`` and the hand-handle relative speed is then below
+``capture.max_relative_speed_m_s`` (the contact acts meanwhile: an impact that bounces the
+handle out of the envelope restarts the count, or loses the target): the target then
+becomes a payload of the hand at its current offset (``FlexibleSpaceRobot.with_payload``),
+and the velocities jump as in a perfectly inelastic attachment, q_dot+ = M+^-1 (M q_dot +
+J_t^T p_t), which conserves linear and angular momentum exactly. A contact force above
+``capture.max_contact_force_N`` or a target drifting beyond the arm's reach fails the capture.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flexcapture_env.config import CaptureConfig, ContactConfig
+from flexcapture_env.model.contact import ContactState, contact_frequency_rad_s, evaluate_contact
+from flexcapture_env.model.robot import FlexibleSpaceRobot
+from flexcapture_env.model.target import TargetBody, rotation
+from flexcapture_env.sim.stepper import Stepper
+
+E = np.array([[0.0, -1.0], [1.0, 0.0]])
+#: largest h_sub * omega_contact (and h_sub * c/m) the held contact force resolves: at 0.3 the
+#: contact period spans > 20 substeps, and the explicit hold stays far from instability (2).
+CONTACT_STABILITY_LIMIT = 0.3
+#: extra gap [m] below which a step is treated as possibly in contact
+CONTACT_MARGIN_M = 1e-3
+
+
+class ContactTooStiff(RuntimeError):
+    """The contact stiffness cannot be resolved by the contact substep."""
+
+
+@dataclass
+class CaptureRecord:
+    """What a run records about contact and capture."""
+
+    contact_t: list = field(default_factory=list)  # substep times [s]
+    contact_force: list = field(default_factory=list)  # force on the hand (Fx, Fy) [N]
+    peak_contact_force_N: float = 0.0
+    impulse_Ns: float = 0.0  # integral of |F| dt
+    capture_time_s: float = float("nan")
+    failure: str | None = None
+
+
+class CaptureWorld:
+    """Robot + target + contact. ``step(tau, n_steps)`` advances ``n_steps`` physics steps of dt."""
+
+    def __init__(self, robot: FlexibleSpaceRobot, target: TargetBody, contact: ContactConfig,
+                 capture: CaptureConfig, dt: float, q0: np.ndarray, qd0: np.ndarray,
+                 free: np.ndarray | None = None):
+        self.free_robot = robot
+        self.robot = robot
+        self.target = target
+        self.contact_cfg = contact
+        self.capture_cfg = capture
+        self.dt = float(dt)
+        self.t = 0.0
+        self.free = free
+        self.stepper = Stepper(robot, free)
+        self.state = self.stepper.start(q0, qd0)
+        self.grasped = False
+        self.in_envelope_since: float | None = None
+        self.grasp_relative_angle = 0.0
+        self.record = CaptureRecord()
+        self.last_contact: ContactState | None = None
+        self.contact_force = np.zeros(2)
+        self.reach_m = float(np.sum(robot.params.length_m))
+
+    # ----------------------------------------------------------------- state
+    @property
+    def q(self) -> np.ndarray:
+        return self.state[0]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.state[1]
+
+    @property
+    def done(self) -> bool:
+        return self.record.failure is not None
+
+    def total_momentum(self) -> np.ndarray:
+        """(p_x, p_y, L_z) of robot and target together (after the grasp the target is in the robot)."""
+        mom = self.robot.momentum(self.q, self.qd)
+        return mom if self.grasped else mom + self.target.momentum()
+
+    def hand_and_handle(self, state=None):
+        q, qd = (self.state if state is None else state)[:2]
+        pose, J, _ = self.robot.end_effector_state(q, qd)
+        v = J @ qd
+        return pose, v, self.target.handle_point()
+
+    def _contact(self, state) -> tuple[ContactState, np.ndarray, np.ndarray]:
+        q, qd = state[0], state[1]
+        pose, J, _ = self.robot.end_effector_state(q, qd)
+        v = J @ qd
+        cs = evaluate_contact(self.contact_cfg, self.target.config.handle_radius_m, pose[:2], v[:2], v[2],
+                              self.target.handle_point(), self.target.com, self.target.velocity[:2],
+                              self.target.velocity[2])
+        return cs, pose, J
+
+    # ----------------------------------------------------------------- stepping
+    def step(self, tau: np.ndarray, n_steps: int = 1) -> None:
+        """Advance ``n_steps`` physics steps with the joint torques ``tau`` [N m] held."""
+        Q = np.zeros(self.robot.n_dof)
+        Q[self.robot.joint_slice] = tau
+        k = 0
+        while k < n_steps and not self.done:
+            if self.grasped:
+                self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
+                self.t += (n_steps - k) * self.dt
+                self._check_escape()
+                return
+            cs, pose, J = self._contact(self.state)
+            self.last_contact = cs
+            remaining = (n_steps - k) * self.dt
+            closing = max(cs.penetration_rate_m_s, 0.0)
+            rel_speed = self._relative_speed(pose, J)
+            if cs.gap_m > 2.0 * rel_speed * remaining + CONTACT_MARGIN_M:
+                self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
+                self.target.advance(np.zeros(2), self.target.com, remaining)
+                self.t += remaining
+                self.contact_force = np.zeros(2)
+                self._check_escape()
+                return
+            if cs.gap_m > 2.0 * max(closing, rel_speed) * self.dt + CONTACT_MARGIN_M:
+                self.state = self.stepper.advance(self.state, Q, self.t, self.dt, 1)
+                self.target.advance(np.zeros(2), self.target.com, self.dt)
+                self.contact_force = np.zeros(2)
+            else:
+                self._contact_step(Q)
+            self.t += self.dt
+            k += 1
+            self._check_grasp()
+            self._check_escape()
+
+    def _relative_speed(self, pose, J) -> float:
+        v = J @ self.qd
+        return float(np.hypot(*(v[:2] - self.target.point_velocity(self.target.handle_point()))))
+
+    def _contact_step(self, Q: np.ndarray) -> None:
+        n_sub = self.contact_cfg.substeps
+        h = self.dt / n_sub
+        checked = False
+        force_mean = np.zeros(2)
+        for j in range(n_sub):
+            cs, pose, J = self._contact(self.state)
+            self.last_contact = cs
+            F = cs.force_on_hand_N
+            if cs.active and not checked:
+                self._check_stiffness(cs, J, h)
+                checked = True
+            arm = cs.point - pose[:2]
+            moment = arm[0] * F[1] - arm[1] * F[0]
+            Qc = Q + J[:2].T @ F + J[2] * moment
+            self.state = self.stepper.advance(self.state, Qc, self.t + j * h, h, 1)
+            self.target.advance(-F, cs.point, h)
+            magnitude = float(np.hypot(*F))
+            if magnitude > 0:
+                self.record.contact_t.append(self.t + j * h)
+                self.record.contact_force.append(F.copy())
+                self.record.impulse_Ns += magnitude * h
+                self.record.peak_contact_force_N = max(self.record.peak_contact_force_N, magnitude)
+            force_mean += F / n_sub
+            if magnitude > self.capture_cfg.max_contact_force_N:
+                self.record.failure = (f"contact force {magnitude:.1f} N above the limit "
+                                       f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + j * h:.4f} s")
+                break
+        self.contact_force = force_mean
+
+    def effective_mass_kg(self, normal: np.ndarray, J: np.ndarray, point: np.ndarray) -> float:
+        """Reduced mass of hand and target along ``normal`` at the contact point."""
+        M = self.robot.mass_matrix(self.q)
+        Jn = normal @ J[:2]
+        free = np.ones(self.robot.n_dof, bool) if self.free is None else self.free
+        inv_robot = float(Jn[free] @ np.linalg.solve(M[np.ix_(free, free)], Jn[free]))
+        if self.target.anchored:
+            return 1.0 / inv_robot
+        r = point - self.target.com
+        rxn = r[0] * normal[1] - r[1] * normal[0]
+        inv_target = 1.0 / self.target.config.mass_kg + rxn**2 / self.target.config.inertia_kgm2
+        return 1.0 / (inv_robot + inv_target)
+
+    def _check_stiffness(self, cs: ContactState, J: np.ndarray, h: float) -> None:
+        m_eff = self.effective_mass_kg(cs.normal, J, cs.point)
+        # the stiffest the contact gets: at the static penetration of the force limit
+        delta_max = (self.capture_cfg.max_contact_force_N / self.contact_cfg.stiffness_N_m_exp) ** (
+            1.0 / self.contact_cfg.exponent)
+        omega, damping_rate = contact_frequency_rad_s(self.contact_cfg, delta_max, abs(cs.penetration_rate_m_s), m_eff)
+        worst = max(h * omega, h * damping_rate)
+        if worst > CONTACT_STABILITY_LIMIT:
+            needed = int(np.ceil(self.dt * max(omega, damping_rate) / CONTACT_STABILITY_LIMIT))
+            raise ContactTooStiff(
+                f"t = {self.t:.4f} s: contact too stiff for the substep h = {h:.3g} s: linearised contact "
+                f"frequency {omega:.3g} rad/s (damping rate {damping_rate:.3g} 1/s) at the force limit with "
+                f"effective mass {m_eff:.3g} kg gives h*omega = {worst:.2f} > {CONTACT_STABILITY_LIMIT}; "
+                f"set contact.substeps >= {needed} or lower contact.stiffness_N_m_exp"
+            )
+
+    # ----------------------------------------------------------------- grasp
+    def _check_grasp(self) -> None:
+        if self.grasped or self.done or self.target.anchored:
+            return
+        cs, pose, J = self._contact(self.state)
+        if cs.gap_m > self.capture_cfg.envelope_m:
+            self.in_envelope_since = None
+            return
+        if self.in_envelope_since is None:
+            self.in_envelope_since = self.t
+        closed = self.t - self.in_envelope_since >= self.capture_cfg.closing_time_s - 1e-12
+        if closed and self._relative_speed(pose, J) <= self.capture_cfg.max_relative_speed_m_s:
+            self.attach(pose, J)
+
+    def attach(self, pose: np.ndarray, J: np.ndarray) -> None:
+        """Close the grasp: the target becomes a payload; momentum-conserving velocity jump."""
+        q, qd, _ = self.state
+        cfg = self.target.config
+        w = self.target.com - pose[:2]
+        offset = rotation(pose[2]).T @ w
+        J_pay = J[:2] + np.outer(E @ w, J[2])
+        p_new = self.robot.mass_matrix(q) @ qd + J_pay.T @ (cfg.mass_kg * self.target.velocity[:2]) + J[2] * (
+            cfg.inertia_kgm2 * self.target.velocity[2])
+        self.robot = self.free_robot.with_payload(cfg.mass_kg, cfg.inertia_kgm2, offset)
+        free = np.ones(self.robot.n_dof, bool) if self.free is None else self.free
+        M_new = self.robot.mass_matrix(q)
+        qd_new = np.zeros_like(qd)
+        qd_new[free] = np.linalg.solve(M_new[np.ix_(free, free)], p_new[free])
+        self.stepper = Stepper(self.robot, self.free)
+        self.state = self.stepper.start(q, qd_new)
+        self.grasp_relative_angle = float(self.target.pose[2] - pose[2])
+        self.grasp_offset = offset
+        self.grasped = True
+        self.record.capture_time_s = self.t
+        self.contact_force = np.zeros(2)
+
+    def target_pose(self) -> np.ndarray:
+        """(x, y, theta) of the target; after the grasp, where the hand holds it."""
+        if not self.grasped:
+            return self.target.pose.copy()
+        pose = self.robot.end_effector(self.q)
+        com = pose[:2] + rotation(pose[2]) @ self.grasp_offset
+        return np.array([com[0], com[1], pose[2] + self.grasp_relative_angle])
+
+    def _check_escape(self) -> None:
+        if self.grasped or self.done:
+            return
+        joint1 = self.robot.point_on_link(self.q, 0, 0.0)
+        distance = float(np.hypot(*(self.target.handle_point() - joint1)))
+        if distance > self.reach_m + self.capture_cfg.escape_margin_m:
+            self.record.failure = (f"target escaped: handle {distance:.3f} m from joint 1, beyond the reach "
+                                   f"{self.reach_m:.3f} m + {self.capture_cfg.escape_margin_m:g} m at t = {self.t:.3f} s")

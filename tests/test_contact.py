@@ -1,0 +1,198 @@
+"""Contact, impact and grasp: known answers and conservation (issue 4 acceptance 1, 2, 4)."""
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from flexcapture_env import FlexibleSpaceRobot, load_config
+from flexcapture_env.config import CaptureConfig, ContactConfig, TargetConfig
+from flexcapture_env.model.contact import evaluate_contact, hunt_crossley_normal_force, restitution
+from flexcapture_env.model.target import TargetBody
+from flexcapture_env.sim.capture import CaptureWorld, ContactTooStiff
+
+NO_GRASP = CaptureConfig(max_relative_speed_m_s=1e-9)
+
+
+# ------------------------------------------------------------------ the restitution formula
+@pytest.mark.parametrize("chi,v,n", [(8.0, 0.05, 1.5), (2.0, 0.2, 1.0), (20.0, 0.03, 1.5), (0.5, 0.5, 2.0)])
+def test_restitution_formula_matches_direct_integration(chi, v, n):
+    """The closed-form e(chi, v) against integrating m delta_dd = -F_n of a point mass (tight DOP853):
+    e does not depend on k, n or m, and the two agree to 1e-6."""
+    cfg = ContactConfig(stiffness_N_m_exp=1e5, exponent=n, damping_s_m=chi)
+    m = 2.0
+
+    def rhs(_, y):
+        return [y[1], -hunt_crossley_normal_force(y[0], y[1], cfg) / m]
+
+    leave = lambda t, y: y[0] if t > 0 else 1.0  # noqa: E731
+    leave.terminal, leave.direction = True, -1
+    sol = solve_ivp(rhs, (0, 1.0), [0.0, v], method="DOP853", rtol=1e-12, atol=1e-15, events=leave, max_step=1e-4)
+    e_sim = -sol.y_events[0][0][1] / v
+    assert restitution(chi, v) == pytest.approx(e_sim, rel=1e-6)
+
+
+# ------------------------------------------------------------------ an impact with a known answer
+def world_for_impact(name, anchored, speed, friction=0.0, stiffness=None, substeps=None):
+    """Rigid-limit robot at rest (flex fixed), target moving at ``speed`` onto the hand along the
+    hand-handle normal; or, anchored, the whole robot translating at ``speed`` onto the handle."""
+    cfg = load_config(name)
+    robot = FlexibleSpaceRobot(cfg)
+    q0, qd0 = robot.zero_state()
+    contact = dataclasses.replace(cfg.contact, friction_coefficient=friction,
+                                  **({} if stiffness is None else {"stiffness_N_m_exp": stiffness}),
+                                  **({} if substeps is None else {"substeps": substeps}))
+    hand = robot.end_effector(q0)
+    direction = np.array([np.cos(hand[2]), np.sin(hand[2])])  # handle straight ahead of the hand
+    gap0 = 5e-4
+    handle = hand[:2] + direction * (contact.gripper_radius_m + 0.01 + gap0)
+    tcfg = TargetConfig(mass_kg=20.0, inertia_kgm2=2.0, size_m=(0.4, 0.4), handle_position_m=tuple(handle),
+                        handle_offset_m=(0.0, 0.0), handle_radius_m=0.01, anchored=anchored)
+    target = TargetBody.at_rest(tcfg)
+    if anchored:
+        qd0[:2] = speed * direction  # the whole robot translates rigidly
+    else:
+        target.velocity[:2] = -speed * direction
+    free = np.ones(robot.n_dof, bool)
+    free[robot.flex_slice] = False
+    world = CaptureWorld(robot, target, contact, NO_GRASP, cfg.simulation.dt_s, q0, qd0, free=free)
+    return world, direction
+
+
+def normal_relative_speed(world, direction):
+    pose, v, _ = world.hand_and_handle()
+    return float((v[:2] - world.target.velocity[:2]) @ direction)
+
+
+@pytest.mark.parametrize("name", ["three_link", "paper_2link"])
+@pytest.mark.parametrize("anchored", [False, True])
+def test_impact_impulse_and_rebound_follow_restitution(name, anchored):
+    """Impulse mu (1 + e) v- and rebound speed e v- within 2 % (the acceptance), e from the contact
+    parameters, mu the reduced mass of hand (rigid-limit arm, free base) and target along the normal."""
+    speed = 0.04
+    world, n = world_for_impact(name, anchored, speed)
+    v_before = normal_relative_speed(world, n)
+    pose, J, _ = world.robot.end_effector_state(world.q, world.qd)
+    mu = world.effective_mass_kg(-n, J, world.target.handle_point())
+    e = restitution(world.contact_cfg.damping_s_m, abs(v_before))
+    v_after = None
+    for _ in range(200):  # 0.2 s: approach (12 ms), contact (~80 ms), separation
+        world.step(np.zeros(world.robot.n_joints), 1)
+        if world.record.peak_contact_force_N > 0 and not world.last_contact.active and v_after is None:
+            v_after = normal_relative_speed(world, n)  # at separation, before the free arm turns away
+    assert world.record.peak_contact_force_N > 0 and world.record.failure is None and v_after is not None
+    assert v_before == pytest.approx(speed, rel=1e-9)
+    assert world.record.impulse_Ns == pytest.approx(mu * (1 + e) * speed, rel=0.02)
+    assert -v_after == pytest.approx(e * speed, rel=0.02)
+
+
+# ------------------------------------------------------------------ momentum across impact and grasp
+def approach_world(name, speed=0.02, flexible=True):
+    cfg = load_config(name)
+    robot = FlexibleSpaceRobot(cfg)
+    q0, qd0 = robot.zero_state()
+    hand = robot.end_effector(q0)
+    direction = np.array([np.cos(hand[2]), np.sin(hand[2])])
+    handle = hand[:2] + direction * (cfg.contact.gripper_radius_m + 0.01 + 5e-4)
+    tcfg = TargetConfig(mass_kg=10.0, inertia_kgm2=0.5, size_m=(0.3, 0.3), handle_position_m=tuple(handle),
+                        handle_offset_m=(0.15, 0.05), handle_radius_m=0.01)
+    target = TargetBody.at_rest(tcfg, angle_rad=float(hand[2]) + np.pi)
+    target.velocity[:2] = -speed * direction
+    target.velocity[2] = 0.05
+    qd0[robot.joint_slice] = 0.01
+    return CaptureWorld(robot, target, cfg.contact, cfg.capture, cfg.simulation.dt_s, q0, qd0), robot
+
+
+@pytest.mark.parametrize("name", ["three_link", "paper_2link"])
+def test_momentum_conserved_across_impact_and_grasp(name):
+    """Free-floating flexible robot + free target: contact, then the grasp closes; the total linear and
+    angular momentum stay at their initial values within 1e-6 of their scale (the acceptance)."""
+    world, robot = approach_world(name)
+    P0 = world.total_momentum()
+    scale = np.array([max(abs(P0[0]), abs(P0[1]), 1e-3)] * 2 + [max(abs(P0[2]), 1e-3)])
+    history = [P0]
+    for _ in range(150):
+        world.step(np.zeros(robot.n_joints), 10)
+        history.append(world.total_momentum())
+    assert world.record.peak_contact_force_N > 0, "the run must contain contact"
+    assert world.grasped, "the run must end in a grasp"
+    drift = np.max(np.abs(np.array(history) - P0), axis=0)
+    assert np.all(drift <= 1e-6 * scale), (drift, scale)
+
+
+def test_grasp_itself_conserves_momentum_exactly():
+    """The inelastic attachment q_dot+ = M+^-1 (M q_dot + J_t^T p_t): p and L_z to round-off (1e-12)."""
+    world, robot = approach_world("three_link")
+    world.target.velocity[:] = (0.03, -0.01, 0.2)
+    before = world.total_momentum()
+    pose, J, _ = robot.end_effector_state(world.q, world.qd)
+    world.attach(pose, J)
+    after = world.total_momentum()
+    np.testing.assert_allclose(after, before, rtol=0, atol=1e-12 * np.max(np.abs(before)))
+    np.testing.assert_allclose(world.target_pose(), world.target.pose, atol=1e-12)
+
+
+def test_momentum_conserved_through_impact_on_reference_path():
+    """The same impact integrated as one ODE (robot eq. 2 + target + contact force, DOP853 rtol 1e-11):
+    momentum within 1e-9 of its scale; and the fast CaptureWorld path follows it (hand within 0.1 mm)."""
+    world, n = world_for_impact("three_link", anchored=False, speed=0.04)
+    robot, target, cfg = world.robot, world.target, world.contact_cfg
+    nq = robot.n_dof
+    free = world.free
+    tcfg = target.config
+
+    def rhs(_, y):
+        q, qd, tp, tv = y[:nq], y[nq:2 * nq], y[2 * nq:2 * nq + 3], y[2 * nq + 3:]
+        pose, J, _ = robot.end_effector_state(q, qd)
+        v = J @ qd
+        handle = tp[:2]  # handle at the target's centre of mass here
+        cs = evaluate_contact(cfg, tcfg.handle_radius_m, pose[:2], v[:2], v[2], handle, tp[:2], tv[:2], tv[2])
+        F = cs.force_on_hand_N
+        arm = cs.point - pose[:2]
+        wrench = np.array([F[0], F[1], arm[0] * F[1] - arm[1] * F[0]])
+        Q = J.T @ wrench
+        M = robot.mass_matrix(q)
+        rhs_q = Q - robot.velocity_forces(q, qd) - robot.elastic_forces(q)
+        qdd = np.zeros(nq)
+        qdd[free] = np.linalg.solve(M[np.ix_(free, free)], rhs_q[free])
+        r = cs.point - tp[:2]
+        acc_t = np.array([-F[0] / tcfg.mass_kg, -F[1] / tcfg.mass_kg, -(r[0] * F[1] - r[1] * F[0]) / tcfg.inertia_kgm2])
+        return np.concatenate([qd, qdd, tv, acc_t])
+
+    y0 = np.concatenate([world.q, world.qd, target.pose, target.velocity])
+    t_end = 0.06
+    sol = solve_ivp(rhs, (0, t_end), y0, method="DOP853", rtol=1e-11, atol=1e-13, max_step=2e-4,
+                    t_eval=np.linspace(0, t_end, 61))
+
+    def momentum(y):
+        tb = TargetBody(tcfg, y[2 * nq:2 * nq + 3].copy(), y[2 * nq + 3:].copy())
+        return robot.momentum(y[:nq], y[nq:2 * nq]) + tb.momentum()
+
+    P = np.array([momentum(y) for y in sol.y.T])
+    scale = np.max(np.abs(P), axis=0)
+    assert np.all(np.max(np.abs(P - P[0]), axis=0) <= 1e-9 * np.maximum(scale, 1e-3))
+    fast_hand = []
+    for _ in range(60):
+        world.step(np.zeros(robot.n_joints), 1)
+        fast_hand.append(robot.end_effector(world.q)[:2])
+    ref_hand = np.array([robot.end_effector(y[:nq])[:2] for y in sol.y.T[1:]])
+    assert np.max(np.abs(np.array(fast_hand) - ref_hand)) < 1e-4
+
+
+# ------------------------------------------------------------------ stiffness too large for the step
+def test_contact_too_stiff_for_the_substep_is_reported():
+    world, _ = world_for_impact("three_link", anchored=True, speed=0.04, stiffness=1e12, substeps=1)
+    with pytest.raises(ContactTooStiff, match=r"contact too stiff.*substeps >= \d+"):
+        world.step(np.zeros(world.robot.n_joints), 100)
+
+
+@pytest.mark.parametrize("name", ["three_link", "paper_2link"])
+def test_shipped_contact_parameters_do_not_diverge(name):
+    """At 5x the grasp speed onto an anchored handle (a hard impact), with friction, the shipped contact
+    parameters run clean: no exception, finite state, the impact recorded."""
+    world, _ = world_for_impact(name, anchored=True, speed=0.25, friction=0.3)
+    world.capture_cfg = dataclasses.replace(world.capture_cfg, max_contact_force_N=1000.0)
+    world.step(np.zeros(world.robot.n_joints), 100)
+    assert np.all(np.isfinite(world.q)) and world.record.peak_contact_force_N > 0
