@@ -66,3 +66,47 @@ robot:
 simulation:
   dt_s: 0.001
   t_final_s: 5.0
+
+# Controller gains (flexcapture_env.control; paper section III, which gives no numbers).
+# SI units in the key names.
+control:
+  # Computed torque, eq. 12-13: critically damped, omega_n = 10 rad/s, well below the first
+  # locked-joint mode (23.2 Hz = 146 rad/s).
+  joint_kp_1_s2: [100.0, 100.0]
+  joint_kd_1_s: [20.0, 20.0]
+  torque_limit_Nm: [2.0, 1.0]
+  # Capture impedance, eq. 17: omega = sqrt(K/D) = 5 rad/s, zeta = 1, compliance 4 cm per N.
+  capture_inertia_kg: [1.0, 1.0]
+  capture_damping_Ns_m: [10.0, 10.0]
+  capture_stiffness_N_m: [25.0, 25.0]
+  null_space_damping_1_s: 0.0      # two joints: no self-motion
+  # Stabilisation: the links have no structural damping in this config, so the joint damping
+  # of the strain rates is what removes the fast (147 Hz and up) joint-free vibration: 0.5
+  # N m s/rad takes ~99 % of a first-mode vibration out in 1 s (more gains nothing), 2.5 % of
+  # the sampled stability limit 2 M_red / dt = 20.1, 20.2 N m s/rad at dt = 1 ms.
+  stabilization_kp_1_s2: [100.0, 100.0]
+  stabilization_kd_1_s: [20.0, 20.0]
+  vibration_damping_Nms_rad: [0.5, 0.5]
+  model_error: {mass_scale: 1.0, stiffness_scale: 1.0}   # the controller's model is exact
+
+# The static target (not in the paper's Table 1): a 5 kg, 0.3 m box (I = m (a^2 + b^2) / 12)
+# with a grasp pin 0.2 m below its centre of mass, 6 cm from the hand's start: the printed
+# base inertia (0.015 kg m^2) leaves this arm a free-floating workspace of only centimetres
+# before the generalized Jacobian turns singular.
+target:
+  mass_kg: 5.0
+  inertia_kgm2: 0.075
+  size_m: [0.3, 0.3]
+  handle_position_m: [0.851, 0.06]
+  handle_offset_m: [0.0, 0.2]
+  handle_radius_m: 0.01
+  angle_rad: 0.0
+
+# Baseline mission: the 2-joint arm is not redundant, so the planner follows the hand line through
+# the generalized Jacobian and the base turns (the paper's Fig. 2).
+mission:
+  plan_mode: generalized_jacobian
+  approach_speed_m_s: 0.02
+  # 500 Hz control: holding the 5 kg target on the stiff 0.2 m rods puts a 30 Hz mode near the
+  # 50 Hz Nyquist rate of 10 ms control, and the stabilisation loop went unstable there.
+  control_period_s: 0.002

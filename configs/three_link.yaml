@@ -67,3 +67,44 @@ robot:
 simulation:
   dt_s: 0.001
   t_final_s: 5.0
+
+# Controller gains (flexcapture_env.control; paper section III). SI units in the key names.
+control:
+  # Computed torque, eq. 12-13: e_dd + K_d e_d + K_p e = 0 per joint. Critically damped with
+  # omega_n = 2 rad/s (K_p = omega_n^2, K_d = 2 omega_n), a quarter of the first locked-joint
+  # mode (1.42 Hz = 8.9 rad/s), so the tracking loop does not ring the links.
+  joint_kp_1_s2: [4.0, 4.0, 4.0]
+  joint_kd_1_s: [4.0, 4.0, 4.0]
+  # Actuators: decreasing outwards like the joint loads; a 3 s, 0.4 rad move needs < 1 N m.
+  torque_limit_Nm: [20.0, 10.0, 5.0]
+  # Capture impedance, eq. 17: D e_dd + K_d e_d + K_p e = F_h per axis; omega = sqrt(K/D)
+  # = 2 rad/s, zeta = K_d / (2 sqrt(K D)) = 1, static compliance 1/K = 5 cm per N.
+  capture_inertia_kg: [5.0, 5.0]
+  capture_damping_Ns_m: [20.0, 20.0]
+  capture_stiffness_N_m: [20.0, 20.0]
+  null_space_damping_1_s: 2.0      # self-motion damping of the redundant (3-joint) arm
+  # Stabilisation (phase 5): hold the joints like the tracking loop, plus a joint damping of
+  # the strain-rate part of the joint rate for the fast joint-free link modes (which the
+  # structural damping already handles well here); a few per cent of the sampled stability
+  # limit 2 M_red / dt = 1005, 604, 203 N m s/rad at dt = 1 ms with the armatures above.
+  stabilization_kp_1_s2: [4.0, 4.0, 4.0]
+  stabilization_kd_1_s: [4.0, 4.0, 4.0]
+  vibration_damping_Nms_rad: [5.0, 5.0, 5.0]
+  model_error: {mass_scale: 1.0, stiffness_scale: 1.0}   # the controller's model is exact
+
+# The static target (the paper captures a target at rest in the orbit frame): a 20 kg,
+# 0.5 m box (uniform: I = m (a^2 + b^2) / 12) with a grasp pin 0.3 m below its centre of mass,
+# placed ~0.3 m from the hand's start so the approach is a real Cartesian move.
+target:
+  mass_kg: 20.0
+  inertia_kgm2: 0.8333333333333334
+  size_m: [0.5, 0.5]
+  handle_position_m: [2.85, 0.45]
+  handle_offset_m: [0.0, -0.3]
+  handle_radius_m: 0.01
+  angle_rad: 0.0
+
+# Baseline mission: reactionless approach (zero base attitude change, the paper's eq. 6 goal).
+mission:
+  plan_mode: reactionless
+  approach_speed_m_s: 0.05

@@ -705,11 +705,33 @@ class CaptureConfig(Section):
     closing_time_s: float = param("the jaws close when the handle has stayed in the envelope this long ...",
                                   "s", "nonnegative", default=0.05)
     max_relative_speed_m_s: float = param("... and the hand-handle relative speed is then below this", "m/s",
-                                          "positive", default=0.05)
+                                          "positive", default=0.01)
     max_contact_force_N: float = param("a contact force above this fails the capture", "N", "positive",
                                        default=200.0)
     escape_margin_m: float = param("the target has escaped when its handle is this far beyond the arm's "
                                    "reach from joint 1", "m", "positive", default=0.2)
+
+
+@dataclasses.dataclass(frozen=True)
+class MissionConfig(Section):
+    """The baseline capture mission (``flexcapture_env.mission``): phases and their switches."""
+
+    control_period_s: float = param("controller sample period (zero-order hold)", "s", "positive", default=0.01)
+    approach_speed_m_s: float = param("mean hand speed of the planned approach (sets its duration)", "m/s",
+                                      "positive", default=0.05)
+    plan_mode: str = param("planner: reactionless (redundant arms) or generalized_jacobian",
+                           choices=("reactionless", "generalized_jacobian"), default="reactionless")
+    contact_overlap_m: float = param("the planned hand path ends this far into the handle, so the hand "
+                                     "touches it still moving (an impact)", "m", "nonnegative", default=0.02)
+    capture_switch_gap_m: float = param("switch from tracking to the capture controller at this gap",
+                                        "m", "nonnegative", default=0.02)
+    capture_controller: str = param("controller around contact: impedance (eq. 17-18) or computed_torque",
+                                    choices=("impedance", "computed_torque"), default="impedance")
+    capture_timeout_s: float = param("no grasp this long after the planned arrival fails the mission",
+                                     "s", "positive", default=3.0)
+    stabilise_duration_s: float = param("phase 5 length after the grasp", "s", "positive", default=2.0)
+    stabilised_joint_rate_rad_s: float = param("success needs every joint slower than this at the end of "
+                                               "phase 5", "rad/s", "positive", default=0.05)
 
 
 @dataclasses.dataclass(frozen=True, kw_only=True)
@@ -728,6 +750,7 @@ class Config(Section):
     target: TargetConfig | None = param("the target to capture (optional)", default=None)
     contact: ContactConfig = param("gripper-handle contact", default_factory=ContactConfig)
     capture: CaptureConfig = param("grasp condition and failure limits", default_factory=CaptureConfig)
+    mission: MissionConfig = param("the baseline capture mission", default_factory=MissionConfig)
     source: str = param("where the configuration was read from", default=DICT_SOURCE,
                         internal=True, compare=False)
 

@@ -89,7 +89,7 @@ def test_impact_impulse_and_rebound_follow_restitution(name, anchored):
 
 
 # ------------------------------------------------------------------ momentum across impact and grasp
-def approach_world(name, speed=0.02, flexible=True):
+def approach_world(name, speed=0.008):
     cfg = load_config(name)
     robot = FlexibleSpaceRobot(cfg)
     q0, qd0 = robot.zero_state()
@@ -100,9 +100,11 @@ def approach_world(name, speed=0.02, flexible=True):
                         handle_offset_m=(0.15, 0.05), handle_radius_m=0.01)
     target = TargetBody.at_rest(tcfg, angle_rad=float(hand[2]) + np.pi)
     target.velocity[:2] = -speed * direction
-    target.velocity[2] = 0.05
-    qd0[robot.joint_slice] = 0.01
-    return CaptureWorld(robot, target, cfg.contact, cfg.capture, cfg.simulation.dt_s, q0, qd0), robot
+    target.velocity[2] = 0.002
+    qd0[robot.joint_slice] = 0.0005  # slow enough (hand-handle < 0.01 m/s) for the jaws to close
+    # jaws that close 20 ms after touching (envelope 0) at the slow approach speed
+    capture = dataclasses.replace(cfg.capture, envelope_m=0.0, closing_time_s=0.02)
+    return CaptureWorld(robot, target, cfg.contact, capture, cfg.simulation.dt_s, q0, qd0), robot
 
 
 @pytest.mark.parametrize("name", ["three_link", "paper_2link"])
