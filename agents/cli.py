@@ -4,12 +4,13 @@ from __future__ import annotations
 import argparse
 import sys
 
-from agents import simulate_cmd
+from agents import baseline_cmd, simulate_cmd
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="flexcapture", description="Flexible free-floating space robot capture.")
     sub = parser.add_subparsers(dest="command", required=True)
+    baseline_cmd.add_parser(sub)
     simulate_cmd.add_parser(sub)
     return parser
 

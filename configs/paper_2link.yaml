@@ -90,7 +90,7 @@ control:
   model_error: {mass_scale: 1.0, stiffness_scale: 1.0}   # the controller's model is exact
 
 # The static target (not in the paper's Table 1): a 5 kg, 0.3 m box (I = m (a^2 + b^2) / 12)
-# with a grasp pin 0.2 m below its centre of mass, 6 cm from the hand's start: the printed
+# with a grasp pin 0.2 m below its centre of mass (the body lies beyond the pin), 6 cm from the hand's start: the printed
 # base inertia (0.015 kg m^2) leaves this arm a free-floating workspace of only centimetres
 # before the generalized Jacobian turns singular.
 target:
@@ -98,7 +98,7 @@ target:
   inertia_kgm2: 0.075
   size_m: [0.3, 0.3]
   handle_position_m: [0.851, 0.06]
-  handle_offset_m: [0.0, 0.2]
+  handle_offset_m: [0.0, -0.2]
   handle_radius_m: 0.01
   angle_rad: 0.0
 
