@@ -16,8 +16,10 @@ from flexcapture_env.config import (
     BaseConfig,
     Config,
     ConfigError,
+    ControlConfig,
     CrossSection,
     LinkConfig,
+    ModelErrorConfig,
     RobotConfig,
     SimulationConfig,
     available_configs,
@@ -278,6 +280,69 @@ def test_three_link_values() -> None:
 
 
 @pytest.mark.parametrize("name", SHIPPED)
+def test_shipped_control_section(name: str) -> None:
+    cfg = load_config(name)
+    control = cfg.control
+    assert isinstance(control, ControlConfig)
+    assert control.n_joints == cfg.robot.n_links
+    per_joint = ("joint_kp_1_s2", "joint_kd_1_s", "torque_limit_Nm", "stabilization_kp_1_s2",
+                 "stabilization_kd_1_s", "vibration_damping_Nms_rad")
+    for field in per_joint:
+        assert len(getattr(control, field)) == cfg.robot.n_links, field
+    # The shipped tracking loops are critically damped: K_d = 2 sqrt(K_p).
+    for kp, kd in zip(control.joint_kp_1_s2, control.joint_kd_1_s):
+        assert kd == pytest.approx(2.0 * math.sqrt(kp), rel=REL_TOL)
+    for mass, damping, stiffness in zip(control.capture_inertia_kg, control.capture_damping_Ns_m,
+                                        control.capture_stiffness_N_m):
+        assert damping == pytest.approx(2.0 * math.sqrt(mass * stiffness), rel=REL_TOL)
+    assert control.model_error == ModelErrorConfig(mass_scale=1.0, stiffness_scale=1.0)
+    assert control.pd_kp_Nm_rad is None and control.pd_kd_Nms_rad is None
+
+
+def test_control_section_of_another_robot_still_loads() -> None:
+    """Dropping links keeps a loadable config; the controllers reject the gains when built."""
+    data = load_config("three_link").to_dict()
+    data["robot"]["links"] = data["robot"]["links"][:1]
+    data["robot"]["initial_joint_angles_rad"] = [0.7]
+    cfg = load_config(data)
+    assert cfg.control.n_joints == 3 and cfg.robot.n_links == 1
+
+
+def test_control_section_is_optional() -> None:
+    data = _paper_dict()
+    del data["control"]
+    assert load_config(data).control is None
+
+
+def test_control_defaults_applied() -> None:
+    data = _paper_dict()
+    for key in ("null_space_damping_1_s", "vibration_damping_Nms_rad", "model_error"):
+        del data["control"][key]
+    control = load_config(data).control
+    assert control.null_space_damping_1_s == 0.0
+    assert control.vibration_damping_Nms_rad is None
+    assert control.model_error == ModelErrorConfig()
+    assert (control.model_error.mass_scale, control.model_error.stiffness_scale) == (1.0, 1.0)
+
+
+def test_replace_revalidates_control() -> None:
+    control = load_config("paper_2link").control
+    with pytest.raises(ConfigError, match=r"joint_kd_1_s\[1\] = -1.0: must be > 0 \(1/s\)"):
+        dataclasses.replace(control, joint_kd_1_s=(20.0, -1.0))
+    with pytest.raises(ConfigError, match="stiffness_scale = -0.2: must be > 0"):
+        dataclasses.replace(control.model_error, stiffness_scale=-0.2)
+    erroneous = dataclasses.replace(control, model_error=ModelErrorConfig(1.2, 0.8))
+    assert erroneous.model_error.mass_scale == 1.2
+    assert erroneous.model_error.stiffness_scale == 0.8
+
+
+def test_model_error_override() -> None:
+    cfg = load_config("three_link", overrides={"control": {"model_error": {"mass_scale": 1.2}}})
+    assert cfg.control.model_error == ModelErrorConfig(mass_scale=1.2, stiffness_scale=1.0)
+    assert cfg.control.joint_kp_1_s2 == load_config("three_link").control.joint_kp_1_s2
+
+
+@pytest.mark.parametrize("name", SHIPPED)
 def test_shipped_simulation_settings(name: str) -> None:
     assert load_config(name).simulation == SimulationConfig(dt_s=0.001, t_final_s=5.0)
 
@@ -310,7 +375,8 @@ ERROR_CASES: list[tuple[str, Mutation, tuple[str, ...]]] = [
     ("unknown key", _set(("robot", "base", "masss_kg"), 10.0),
      ("robot.base.masss_kg: unknown key; valid keys: mass_kg, inertia_kgm2, size_m, "
       "joint1_mount_m",)),
-    ("unknown top-level key", _set(("control",), {}), ("control: unknown key", "robot")),
+    ("unknown top-level key", _set(("controller",), {}),
+     ("controller: unknown key", "robot", "did you mean 'control'?")),
     ("missing key", _delete(("robot", "base", "mass_kg")),
      ("robot.base.mass_kg: missing required key",)),
     ("negative mass", _set(("robot", "links", 0, "tip_mass_kg"), -1.0),
@@ -360,6 +426,31 @@ ERROR_CASES: list[tuple[str, Mutation, tuple[str, ...]]] = [
      _set(("robot", "links", 0, "cross_section"),
           {"shape": "tube", "outer_diameter_m": 0.03, "wall_thickness_m": 0.02}),
      ("robot.links[0].cross_section.wall_thickness_m = 0.02: must be < outer_diameter_m / 2",)),
+    ("negative gain", _set(("control", "joint_kp_1_s2"), [100.0, -4.0]),
+     ("control.joint_kp_1_s2[1] = -4.0: must be > 0 (1/s^2)",)),
+    ("zero damping gain", _set(("control", "joint_kd_1_s"), [0.0, 20.0]),
+     ("control.joint_kd_1_s[0] = 0.0: must be > 0 (1/s)",)),
+    ("string gain", _set(("control", "stabilization_kp_1_s2"), ["100", 100.0]),
+     ("control.stabilization_kp_1_s2[0] = '100': expected a number",)),
+    ("gain list length", _set(("control", "torque_limit_Nm"), [1.0]),
+     ("control.torque_limit_Nm = [1.0]: expected 2 values (one per joint, as joint_kp_1_s2), "
+      "got 1",)),
+    ("negative impedance stiffness", _set(("control", "capture_stiffness_N_m"), [25.0, -1.0]),
+     ("control.capture_stiffness_N_m[1] = -1.0: must be >= 0 (N/m)",)),
+    ("impedance axes", _set(("control", "capture_inertia_kg"), [1.0, 1.0, 1.0]),
+     ("control.capture_inertia_kg = [1.0, 1.0, 1.0]: expected 2 values, got 3",)),
+    ("negative vibration damping", _set(("control", "vibration_damping_Nms_rad"), [-0.1, 0.0]),
+     ("control.vibration_damping_Nms_rad[0] = -0.1: must be >= 0 (N m s/rad)",)),
+    ("zero mass scale", _set(("control", "model_error", "mass_scale"), 0.0),
+     ("control.model_error.mass_scale = 0.0: must be > 0",)),
+    ("unknown model-error key", _set(("control", "model_error", "damping_scale"), 1.0),
+     ("control.model_error.damping_scale: unknown key; valid keys: mass_scale, "
+      "stiffness_scale",)),
+    ("unknown control key", _set(("control", "kp"), 1.0), ("control.kp: unknown key",)),
+    ("missing gain", _delete(("control", "joint_kd_1_s")),
+     ("control.joint_kd_1_s: missing required key (computed-torque damping gain",)),
+    ("PD gains half given", _set(("control", "pd_kp_Nm_rad"), [1.0, 1.0]),
+     ("control.pd_kd_Nms_rad: missing; pd_kp_Nm_rad and pd_kd_Nms_rad are given together",)),
     ("empty name", _set(("name",), " "), ("name = ' ': must not be empty",)),
     ("missing name", _delete(("name",)), ("name: missing required key",)),
 ]
