@@ -78,10 +78,13 @@ control:
   # Actuators: decreasing outwards like the joint loads; a 3 s, 0.4 rad move needs < 1 N m.
   torque_limit_Nm: [20.0, 10.0, 5.0]
   # Capture impedance, eq. 17: D e_dd + K_d e_d + K_p e = F_h per axis; omega = sqrt(K/D)
-  # = 2 rad/s, zeta = K_d / (2 sqrt(K D)) = 1, static compliance 1/K = 5 cm per N.
-  capture_inertia_kg: [5.0, 5.0]
-  capture_damping_Ns_m: [20.0, 20.0]
-  capture_stiffness_N_m: [20.0, 20.0]
+  # = 2 rad/s, zeta = K_d / (2 sqrt(K D)) = 1. D = 0.3 kg, a tenth of the hand's own
+  # effective mass (~3.6 kg), so the hand yields to the impact: peak force 3.07 N against
+  # 3.52 N under plain tracking at the same approach speed (3.44 vs 3.97 N with 20 % model
+  # error); D = 5 kg made it stiffer than tracking (3.74 N).
+  capture_inertia_kg: [0.3, 0.3]
+  capture_damping_Ns_m: [1.2, 1.2]
+  capture_stiffness_N_m: [1.2, 1.2]
   null_space_damping_1_s: 2.0      # self-motion damping of the redundant (3-joint) arm
   # Stabilisation (phase 5): hold the joints like the tracking loop, plus a joint damping of
   # the strain-rate part of the joint rate for the fast joint-free link modes (which the

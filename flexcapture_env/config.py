@@ -566,7 +566,7 @@ class ModelErrorConfig(Section):
     """Model error of the controller's internal model (the plant stays the robot config).
 
     The controller's estimated robot is the robot config with every mass and rotary inertia
-    (base, beams, tip bodies) multiplied by ``mass_scale`` and Young's modulus (so EI, EA and
+    (base, beams, tip bodies, joint armatures) multiplied by ``mass_scale`` and Young's modulus (so EI, EA and
     the stiffness-proportional damping) by ``stiffness_scale``; see
     ``flexcapture_env.control.estimated_model``. 1.0 and 1.0: the exact model.
     """
@@ -577,7 +577,7 @@ class ModelErrorConfig(Section):
                                    "", "positive", default=1.0)
 
 
-#: Per-joint fields of :class:`ControlConfig`: one value per joint (checked against the robot).
+#: Per-joint fields of :class:`ControlConfig`: one value per joint, all of the same length.
 CONTROL_PER_JOINT_FIELDS = (
     "joint_kp_1_s2",
     "joint_kd_1_s",
@@ -594,12 +594,15 @@ CONTROL_PER_JOINT_FIELDS = (
 class ControlConfig(Section):
     """Gains of the baseline controllers (``flexcapture_env.control``; paper section III).
 
-    Joint tracking (computed torque, eq. 12-13): the joint error e = theta_d - theta obeys
+    Joint tracking (computed torque, eq. 12-13): the tracked joint error e = theta_d - y (y the
+    rigid-equivalent joint angles, = theta at rest; or theta itself with the paper's law) obeys
     e_dd + K_d e_d + K_p e = 0, diagonal gains per joint. Capture (eq. 17): the hand
     position error e = x_ee - x_d obeys D_pc e_dd + K_dc e_d + K_pc e = F_h (F_h: force on the
     hand), diagonal per Cartesian axis (x, y). Stabilisation (phase 5): the joints are held
     by the computed torque with their own gains, plus a joint damping of the link vibration.
-    Per-joint tuples have one value per joint of the robot.
+    Per-joint tuples all have the same length, one value per joint of the robot; that they
+    match the robot is checked when a controller is built from the config (so a config
+    derived by dropping links still loads).
     """
 
     joint_kp_1_s2: tuple[float, ...] = param(
@@ -627,11 +630,11 @@ class ControlConfig(Section):
         "(keep below 2 M_red / dt, see flexcapture_env.control.capture; default none)",
         "N m s/rad", "nonnegative", default=None)
     pd_kp_Nm_rad: tuple[float, ...] | None = param(
-        "PD baseline stiffness per joint (default: K_p times the reduced joint inertia at the "
-        "initial configuration)", "N m/rad", "positive", default=None)
+        "PD baseline stiffness per joint (default: K_p times the diagonal of the rigid-arm "
+        "joint inertia at the initial configuration)", "N m/rad", "positive", default=None)
     pd_kd_Nms_rad: tuple[float, ...] | None = param(
-        "PD baseline damping per joint (default: K_d times the reduced joint inertia at the "
-        "initial configuration)", "N m s/rad", "positive", default=None)
+        "PD baseline damping per joint (default: K_d times the diagonal of the rigid-arm "
+        "joint inertia at the initial configuration)", "N m s/rad", "positive", default=None)
     model_error: ModelErrorConfig = param(
         "model error of the controller's internal model", default_factory=ModelErrorConfig)
 
@@ -754,13 +757,6 @@ class Config(Section):
     source: str = param("where the configuration was read from", default=DICT_SOURCE,
                         internal=True, compare=False)
 
-    def _check(self) -> None:
-        if self.control is not None and self.control.n_joints != self.robot.n_links:
-            raise ConfigError(
-                f" = {_show(self.control.joint_kp_1_s2)}: expected {self.robot.n_links} values "
-                f"(one per joint of the robot), got {self.control.n_joints}",
-                "control.joint_kp_1_s2",
-            )
 
 
 # --------------------------------------------------------------------------------------------
