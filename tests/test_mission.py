@@ -1,0 +1,91 @@
+"""The baseline capture mission end to end (issue 3 acceptance 4, issue 4 acceptance 1 and 3)."""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from agents.cli import main
+from flexcapture_env import load_config
+from flexcapture_env.mission import CaptureMission, Phase
+
+CONFIGS = ("three_link", "paper_2link")
+
+
+def run_mission(name, capture_controller="impedance"):
+    cfg = load_config(name, overrides={"mission": {"capture_controller": capture_controller}})
+    mission = CaptureMission(cfg)
+    P0 = mission.world.total_momentum()
+    momenta = [P0]
+    while not mission.finished and mission.t < mission.time_limit_s:
+        mission.apply(mission.baseline_torque())
+        momenta.append(mission.world.total_momentum())
+    return mission, mission.result(), np.array(momenta)
+
+
+@pytest.fixture(scope="module", params=CONFIGS)
+def missions(request):
+    return request.param, run_mission(request.param), run_mission(request.param, "computed_torque")
+
+
+def test_baseline_mission_goes_through_every_phase(missions):
+    name, (mission, result, _), _ = missions
+    assert result.success, result.failure
+    phases = set(result.history["phase"])
+    assert {Phase.APPROACH, Phase.CAPTURE, Phase.STABILISE, Phase.DONE} <= phases
+    m = result.metrics
+    assert m["peak_impact_force_N"] > 0, "the hand must meet the handle moving (an impact)"
+    assert np.isfinite(m["capture_time_s"]) and m["capture_time_s"] > mission.plan.duration_s * 0.5
+    assert m["tracking_rms_m"] < 1e-3, "computed torque tracks the planned hand path within 1 mm RMS"
+
+
+def test_momentum_of_robot_and_target_is_conserved_through_the_mission(missions):
+    """Joint torques and the contact are internal: total p and L_z stay constant (at zero) through
+    approach, impact, grasp and stabilisation, within 1e-6 of the momentum scale. The total is zero,
+    so the scale is that of the base's own momentum over the run (m0 |v0|, and I0 |w0| + m0 |r0 x v0|)."""
+    _, (mission, result, momenta), _ = missions
+    q, qd = result.history["q"], result.history["qd"]
+    m0, I0 = mission.plant.params.base_mass_kg, mission.plant.params.base_inertia_kgm2
+    lin = m0 * np.max(np.hypot(qd[:, 0], qd[:, 1]))
+    ang = np.max(I0 * np.abs(qd[:, 2]) + m0 * np.abs(q[:, 0] * qd[:, 1] - q[:, 1] * qd[:, 0]))
+    drift = np.max(np.abs(momenta - momenta[0]), axis=0)
+    assert lin > 1e-4 and ang > 1e-5, "the base must move for the test to mean something"
+    assert drift[0] <= 1e-6 * lin and drift[1] <= 1e-6 * lin and drift[2] <= 1e-6 * ang, (drift, lin, ang)
+
+
+def test_capture_impedance_lowers_the_peak_impact_force(missions):
+    """Issue 4 acceptance 3: the eq. 17-18 capture law against plain tracking, same approach speed."""
+    name, (_, impedance, _), (_, tracking, _) = missions
+    assert impedance.success and tracking.success
+    f_imp, f_ct = impedance.metrics["peak_impact_force_N"], tracking.metrics["peak_impact_force_N"]
+    assert f_imp < 0.95 * f_ct, (name, f_imp, f_ct)
+
+
+def test_paper_robot_base_rotates_three_link_reactionless_does_not(missions):
+    """Fig. 2: the non-redundant paper arm turns its base during the approach; the reactionless
+    three_link approach keeps it within 1e-3 rad until the impact."""
+    name, (mission, result, _), _ = missions
+    h = result.history
+    approach = h["phase"] == Phase.APPROACH
+    dev = np.max(np.abs(h["q"][approach, 2] - h["q"][0, 2]))
+    if name == "three_link":
+        assert dev < 1e-3
+    else:
+        assert dev > 1e-2
+
+
+def test_cli_baseline_writes_plots_and_data(tmp_path):
+    out = tmp_path / "bl"
+    assert main(["baseline", "--config", "paper_2link", "--out", str(out)]) == 0
+    for name in ("fig2_base_displacement.png", "fig3_joint_torques.png", "hand_path.png", "tracking_error.png",
+                 "tip_deflection.png", "contact_force.png", "timeseries.csv", "contact.csv", "metrics.json"):
+        assert (out / name).stat().st_size > 0, name
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["success"] is True and metrics["peak_impact_force_N"] > 0
+
+
+def test_cli_errors_are_one_line(capsys):
+    assert main(["baseline", "--config", "no_such_config"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no_such_config" in err[0]
