@@ -118,11 +118,15 @@ def _plots(mission, result, out: Path) -> None:
     ax.plot(*handle, "ro", label="handle (capture)")
     tp = h["target_pose"]
     ax.plot(tp[:, 0], tp[:, 1], "r:", label="target centre of mass")
-    for k in (0, len(t) - 1):
+    size = np.asarray(mission.target.config.size_m)
+    for k, style, when in ((0, "0.6", "start"), (len(t) - 1, "0.2", "end")):
         qk = q[k]
-        pts = np.vstack([robot.link_shape(qk, i) for i in range(robot.n_links)]) if k == 0 else None
-        if pts is not None:
-            ax.plot(pts[-40:, 0], pts[-40:, 1], color="0.6", lw=1, label="arm at t = 0 (outer links)")
+        pts = np.vstack([qk[:2]] + [robot.link_shape(qk, i) for i in range(robot.n_links)])
+        ax.plot(pts[:, 0], pts[:, 1], color=style, lw=1.5, label=f"arm at the {when}")
+        corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * 0.5 * size
+        c, s_ = np.cos(tp[k, 2]), np.sin(tp[k, 2])
+        box = tp[k, :2] + corners @ np.array([[c, s_], [-s_, c]])
+        ax.plot(box[:, 0], box[:, 1], color="r", lw=0.8, alpha=1.0 if k else 0.4)
     ax.set(title=f"{name}: hand path", xlabel="x [m]", ylabel="y [m]")
     ax.axis("equal")
     ax.legend(fontsize=8)
