@@ -29,8 +29,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from flexcapture_env.config import ContactConfig
-
-E = np.array([[0.0, -1.0], [1.0, 0.0]])
+from flexcapture_env.model.equations import E
 
 
 @dataclass(frozen=True)

@@ -88,6 +88,20 @@ def _element_nodal_indices(par: RobotParameters, link: int, element: int) -> lis
     return first + second
 
 
+def _rigid_columns(par, frame: FrameMotion, r: np.ndarray, r_dot: np.ndarray):
+    """J and dJ/dt (2, n_dof) of a point at r moving at r_dot, from the coordinates that carry its
+    frame: translations (column d, rate d_dot) and rotations (column E (r - p), rate E (r_dot - p_dot))."""
+    J = np.zeros((2, par.n_dof))
+    J_dot = np.zeros((2, par.n_dof))
+    for index, direction, direction_rate in frame.translations:
+        J[:, index] += direction
+        J_dot[:, index] += direction_rate
+    for index, pivot, pivot_rate in frame.rotations:
+        J[:, index] += E @ (r - pivot)
+        J_dot[:, index] += E @ (r_dot - pivot_rate)
+    return J, J_dot
+
+
 def _point(par, frame: FrameMotion, link: int, s: float, q: np.ndarray, qd: np.ndarray):
     """Position, velocity, Jacobian and Jacobian rate (2, n_dof) of the point at arc length s."""
     n_el = int(par.n_elements[link])
@@ -102,14 +116,7 @@ def _point(par, frame: FrameMotion, link: int, s: float, q: np.ndarray, qd: np.n
     local = np.array([s, 0.0]) + N @ d
     r = frame.origin + R @ local
     r_dot = frame.origin_rate + frame.angle_rate * (E @ R @ local) + R @ (N @ dd)
-    J = np.zeros((2, par.n_dof))
-    J_dot = np.zeros((2, par.n_dof))
-    for index, direction, direction_rate in frame.translations:
-        J[:, index] += direction
-        J_dot[:, index] += direction_rate
-    for index, pivot, pivot_rate in frame.rotations:
-        J[:, index] += E @ (r - pivot)
-        J_dot[:, index] += E @ (r_dot - pivot_rate)
+    J, J_dot = _rigid_columns(par, frame, r, r_dot)
     for k, index in enumerate(idx):
         if index is not None:
             J[:, index] += R @ N[:, k]
@@ -182,14 +189,7 @@ def _rigid_point(par, frame: FrameMotion, offset):
     w = rotation(frame.angle) @ np.asarray(offset, dtype=float)
     r = frame.origin + w
     r_dot = frame.origin_rate + frame.angle_rate * (E @ w)
-    J = np.zeros((2, par.n_dof))
-    J_dot = np.zeros((2, par.n_dof))
-    for index, direction, direction_rate in frame.translations:
-        J[:, index] += direction
-        J_dot[:, index] += direction_rate
-    for index, pivot, pivot_rate in frame.rotations:
-        J[:, index] += E @ (r - pivot)
-        J_dot[:, index] += E @ (r_dot - pivot_rate)
+    J, J_dot = _rigid_columns(par, frame, r, r_dot)
     return r, r_dot, J, J_dot
 
 

@@ -13,13 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from flexcapture_env.config import TargetConfig
-
-E = np.array([[0.0, -1.0], [1.0, 0.0]])
-
-
-def rotation(angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    return np.array([[c, -s], [s, c]])
+from flexcapture_env.model.equations import E, rotation
 
 
 @dataclass

@@ -29,11 +29,10 @@ import numpy as np
 
 from flexcapture_env.config import CaptureConfig, ContactConfig
 from flexcapture_env.model.contact import ContactState, contact_frequency_rad_s, evaluate_contact
+from flexcapture_env.model.equations import E, rotation
 from flexcapture_env.model.robot import FlexibleSpaceRobot
-from flexcapture_env.model.target import TargetBody, rotation
+from flexcapture_env.model.target import TargetBody
 from flexcapture_env.sim.stepper import Stepper
-
-E = np.array([[0.0, -1.0], [1.0, 0.0]])
 #: largest h_sub * omega_contact (and h_sub * c/m) the held contact force resolves: at 0.3 the
 #: contact period spans > 20 substeps, and the explicit hold stays far from instability (2).
 CONTACT_STABILITY_LIMIT = 0.3
