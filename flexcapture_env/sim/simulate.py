@@ -183,8 +183,9 @@ def _run_reference(robot, q0, qd0, t, dt, torque, cons, rtol, atol) -> Simulatio
                 return np.full(2 * n, np.inf)
             return np.concatenate([vv, qdd])
 
-        sol = solve_ivp(rhs, (t[k], t[k + 1]), np.concatenate([q, qd]), method="DOP853", rtol=rtol, atol=atol,
-                        first_step=first_step)
+        with np.errstate(invalid="ignore", over="ignore"):  # rejected wild trial stages (inf) are expected
+            sol = solve_ivp(rhs, (t[k], t[k + 1]), np.concatenate([q, qd]), method="DOP853", rtol=rtol,
+                            atol=atol, first_step=first_step)
         if not sol.success or not np.all(np.isfinite(sol.y[:, -1])):
             raise SimulationDiverged(f"t = {t[k]:.6f} s: reference integrator failed: {sol.message}")
         if len(sol.t) > 1:
