@@ -1,12 +1,15 @@
 """FlexCapture: a free-floating space robot with flexible links capturing a target in orbit.
 
 Layers, each depending only on the ones before it:
-``config`` -> ``model`` (beam elements, equations of motion, compiled kernel) -> ``sim``
-(time integration).
+``config`` -> ``model`` (beam elements, equations of motion, compiled kernel, contact,
+target) -> ``sim`` (time integration, robot + target world) -> ``planning`` and ``control``
+(the paper's planner and controllers, the mission) -> ``envs`` (Gymnasium). Importing the
+package registers ``FlexCapture-v0`` and ``FlexCapturePaper-v0`` with Gymnasium.
 """
 from flexcapture_env.config import ConfigError, load_config
 from flexcapture_env.model import FlexibleSpaceRobot
 from flexcapture_env.sim import SimulationDiverged, SimulationResult, simulate
+from flexcapture_env.registration import register_envs
 
 __all__ = [
     "ConfigError",
@@ -17,3 +20,5 @@ __all__ = [
     "simulate",
 ]
 __version__ = "0.1.0"
+
+register_envs()

@@ -1,0 +1,609 @@
+"""``FlexCaptureEnv``: the Gymnasium environment of the flexible space robot capturing a target.
+
+The env wraps one ``CaptureMission`` (``flexcapture_env.mission``) per episode; one env step is
+one control period of the mission. The physics (plant), the baseline controllers and the phase
+machine are the mission's; the env adds the policy's action, the observation, the reward,
+episode randomisation and rendering. ``CaptureTask`` is the per-robot core the single env and
+the native vector env (``vector_env.FlexCaptureVectorEnv``) share.
+"""
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from flexcapture_env.config import Config, load_config
+from flexcapture_env.control.capture import SingularConfigurationError
+from flexcapture_env.control.model_error import estimated_model
+from flexcapture_env.envs.observation import OBS_BOUND, ObservationLayout
+from flexcapture_env.envs.randomization import (
+    DEFAULT_LINK_STIFFNESS_SCALE_RANGE,
+    DEFAULT_TARGET_MASS_SCALE_RANGE,
+    DEFAULT_TARGET_POSITION_RANGE_M,
+    DEFAULT_TIP_MASS_SCALE_RANGE,
+    EpisodeParameters,
+    MissionFactory,
+    RandomizationRanges,
+)
+from flexcapture_env.envs.rewards import COL, INPUTS, RewardFunction
+from flexcapture_env.mission import CaptureMission, Phase
+from flexcapture_env.sim.capture import ContactTooStiff
+from flexcapture_env.sim.stepper import SimulationDiverged
+
+#: short failure codes in ``info["failure"]`` (``time_limit``: truncated at the mission's time limit)
+FAILURE_CODES = ("force_limit", "escaped", "timeout", "not_stabilised", "diverged", "time_limit")
+#: exceptions of the physics / controllers that end an episode with failure "diverged"
+DIVERGENCE_ERRORS = (SimulationDiverged, ContactTooStiff, SingularConfigurationError, np.linalg.LinAlgError,
+                     FloatingPointError)
+ACTION_MODES = ("residual", "torque")
+RENDER_MODES = ("human", "rgb_array")
+DEFAULT_RESIDUAL_SCALE = 0.2
+#: observation noise std (in observation units) of a randomised episode when obs_noise_std is None
+DEFAULT_RANDOMIZED_NOISE_STD = 0.01
+METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad", "base_position_drift_m",
+               "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s",
+               "duration_s", "impulse_Ns")
+RESET_OPTION_KEYS = tuple(f.name for f in dataclasses.fields(EpisodeParameters))
+
+
+def failure_code(message: str | None) -> str | None:
+    """The short code of a mission failure message (None for None)."""
+    if message is None:
+        return None
+    text = message.lower()
+    if text.startswith("contact force"):
+        return "force_limit"
+    if text.startswith("target escaped"):
+        return "escaped"
+    if text.startswith("no grasp") or text == "time limit":
+        return "timeout"
+    if text.startswith("not stabilised"):
+        return "not_stabilised"
+    return "diverged"
+
+
+# ------------------------------------------------------------------------------ options
+@dataclass(frozen=True)
+class EnvOptions:
+    """Every ``gym.make`` kwarg of the env (see ``FlexCaptureEnv``), validated."""
+
+    config: object = "three_link"
+    control_frequency_hz: float | None = None
+    physics_dt_s: float | None = None
+    action_mode: str = "residual"
+    residual_scale: float = DEFAULT_RESIDUAL_SCALE
+    reward_weights: Mapping | None = None
+    randomize: bool = True
+    target_position_range_m: object = DEFAULT_TARGET_POSITION_RANGE_M
+    target_mass_scale_range: tuple = DEFAULT_TARGET_MASS_SCALE_RANGE
+    link_stiffness_scale_range: tuple = DEFAULT_LINK_STIFFNESS_SCALE_RANGE
+    tip_mass_scale_range: tuple = DEFAULT_TIP_MASS_SCALE_RANGE
+    obs_noise_std: float | None = None
+    render_mode: str | None = None
+    render_deformation_scale: float = 100.0
+    render_size: tuple = (640, 480)
+
+    @classmethod
+    def valid_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_kwargs(cls, kwargs: Mapping, owner: str = "FlexCaptureEnv") -> "EnvOptions":
+        valid = cls.valid_names()
+        unknown = [k for k in kwargs if k not in valid]
+        if unknown:
+            hints = []
+            for k in unknown:
+                close = difflib.get_close_matches(k, valid, n=1)
+                hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
+            raise TypeError(f"{owner}: unknown keyword argument(s) {', '.join(hints)}; valid ones: {', '.join(valid)}")
+        opts = cls(**kwargs)
+        opts._validate()
+        return opts
+
+    def _validate(self) -> None:
+        if self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
+        if not (isinstance(self.residual_scale, (int, float)) and np.isfinite(self.residual_scale)
+                and 0 < self.residual_scale <= 2):
+            raise ValueError(f"residual_scale must be a fraction of the torque limit in (0, 2], got "
+                             f"{self.residual_scale!r}")
+        if not isinstance(self.randomize, (bool, np.bool_)):
+            raise ValueError(f"randomize must be True or False, got {self.randomize!r}")
+        if self.obs_noise_std is not None and not (isinstance(self.obs_noise_std, (int, float))
+                                                   and np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
+            raise ValueError(f"obs_noise_std must be None or a number >= 0, got {self.obs_noise_std!r}")
+        if self.render_mode is not None and self.render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {self.render_mode!r}")
+        if not (isinstance(self.render_deformation_scale, (int, float)) and self.render_deformation_scale >= 0):
+            raise ValueError(f"render_deformation_scale must be a number >= 0, got {self.render_deformation_scale!r}")
+        try:
+            w, h = (int(v) for v in self.render_size)
+        except (TypeError, ValueError):
+            raise ValueError(f"render_size must be (width, height) in pixels, got {self.render_size!r}") from None
+        if not (16 <= w <= 4096 and 16 <= h <= 4096):
+            raise ValueError(f"render_size must be (width, height) in 16..4096 pixels, got {self.render_size!r}")
+        for name in ("control_frequency_hz", "physics_dt_s"):
+            value = getattr(self, name)
+            if value is not None and not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be None or a positive number, got {value!r}")
+        self.ranges()  # validates the ranges
+
+    def ranges(self) -> RandomizationRanges:
+        return RandomizationRanges(self.target_position_range_m, self.target_mass_scale_range,
+                                   self.link_stiffness_scale_range, self.tip_mass_scale_range)
+
+    @property
+    def noise_std(self) -> float:
+        if self.obs_noise_std is not None:
+            return float(self.obs_noise_std)
+        return DEFAULT_RANDOMIZED_NOISE_STD if self.randomize else 0.0
+
+    def resolve_config(self) -> Config:
+        """The config with the control-period and physics-step overrides, checked for the mission."""
+        spec = self.config
+        if isinstance(spec, Config):
+            cfg = spec
+        elif isinstance(spec, (str, os.PathLike, Mapping)):
+            cfg = load_config(spec)
+        else:
+            raise ValueError(f"config must be a config name, a path to a YAML file, a dict or a Config, got "
+                             f"{type(spec).__name__}")
+        if cfg.control is None or cfg.target is None:
+            raise ValueError(f"{cfg.source}: the env needs a config with 'control' and 'target' sections")
+        if self.physics_dt_s is not None:
+            cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=float(self.physics_dt_s)))
+        if self.control_frequency_hz is not None:
+            cfg = dataclasses.replace(cfg, mission=dataclasses.replace(
+                cfg.mission, control_period_s=1.0 / float(self.control_frequency_hz)))
+        dt, period = cfg.simulation.dt_s, cfg.mission.control_period_s
+        n_sub = int(round(period / dt))
+        if n_sub < 1 or abs(n_sub * dt - period) > 1e-9:
+            raise ValueError(f"the control period {period:g} s (control_frequency_hz = {1 / period:g}) must be a "
+                             f"whole multiple of the physics step {dt:g} s (physics_dt_s); e.g. control_frequency_hz "
+                             f"= {1 / (max(n_sub, 1) * dt):g}")
+        return cfg
+
+
+def rigid_hand_start(config: Config) -> np.ndarray:
+    """The hand's start (x, y) [m] from the undeformed kinematics (no kernel call)."""
+    robot = config.robot
+    p = np.asarray(robot.base.joint1_mount_m, dtype=float).copy()
+    angle = 0.0
+    for link, theta in zip(robot.links, robot.initial_joint_angles_rad):
+        angle += theta
+        p += link.length_m * np.array([math.cos(angle), math.sin(angle)])
+    return p
+
+
+def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0)) -> float:
+    """Upper bound of ``CaptureMission.time_limit_s`` over the handle box (the planned duration
+    from the hand's start to the farthest corner, plus capture timeout and stabilisation)."""
+    m = config.mission
+    hand0 = rigid_hand_start(config)
+    half = np.broadcast_to(np.asarray(position_range_m, dtype=float), (2,))
+    centre = np.asarray(config.target.handle_position_m, dtype=float)
+    c = abs(config.contact.gripper_radius_m + config.target.handle_radius_m - m.contact_overlap_m)
+    far = max(float(np.hypot(*(centre + np.array([sx, sy]) * half - hand0))) for sx in (-1, 1) for sy in (-1, 1))
+    return max((far + c) / m.approach_speed_m_s, 0.5) + m.capture_timeout_s + m.stabilise_duration_s
+
+
+def max_episode_steps_for(options: EnvOptions | None = None, **kwargs) -> int:
+    """Steps that cover the longest episode of these options (for the registered TimeLimit)."""
+    opts = options if options is not None else EnvOptions.from_kwargs(kwargs)
+    cfg = opts.resolve_config()
+    half = opts.ranges().target_position_range_m if opts.randomize else (0.0, 0.0)
+    return int(math.ceil(time_limit_bound_s(cfg, half) / cfg.mission.control_period_s)) + 1
+
+
+# ------------------------------------------------------------------------------ the per-robot core
+class CaptureTask:
+    """One robot: its mission, the action mapping, the raw observation and the reward inputs."""
+
+    def __init__(self, options: EnvOptions, config: Config | None = None):
+        self.options = options
+        self.config = options.resolve_config() if config is None else config
+        self.n_joints = self.config.robot.n_links
+        self.limit = np.asarray(self.config.control.torque_limit_Nm, dtype=float)
+        self.residual_gain = options.residual_scale * self.limit
+        self.layout = ObservationLayout.build(self.n_joints, self.limit)
+        self.model = estimated_model(self.config)
+        self.factory = MissionFactory(self.config, self.model)
+        self.ranges = options.ranges()
+        self.period = self.config.mission.control_period_s
+        self.handle_offset = np.asarray(self.config.target.handle_offset_m, dtype=float)
+        self.mission: CaptureMission | None = None
+        self.params: EpisodeParameters | None = None
+        self.ended = True  # no episode yet
+        self._tip_v = None
+
+    # ---------------------------------------------------------------- reset
+    def reset(self, rng: np.random.Generator, options: Mapping | None = None) -> None:
+        if options:
+            unknown = [k for k in options if k not in RESET_OPTION_KEYS]
+            if unknown:
+                raise ValueError(f"reset options: unknown key(s) {unknown}; valid keys: {', '.join(RESET_OPTION_KEYS)}")
+            base = dataclasses.asdict(EpisodeParameters.nominal(self.config))
+            base.update({k: (tuple(float(x) for x in np.ravel(v)) if k != "target_mass_scale" else float(v))
+                         for k, v in options.items()})
+            self.params = EpisodeParameters(**base)
+            self.mission = self.factory.build(self.params)
+        elif self.options.randomize:
+            self.params, self.mission = self.factory.sample(rng, self.ranges)
+        else:
+            self.params = EpisodeParameters.nominal(self.config)
+            self.mission = self.factory.build(self.params)
+        m = self.mission
+        plant = m.plant
+        if self._tip_v is None:
+            self._tip_v = np.array([plant.tip_indices(k)[1] for k in range(self.n_joints)])
+            self._inv_length = 1.0 / np.asarray(plant.params.length_m, dtype=float)
+            self._joints = plant.joint_slice
+        self.q0 = m.world.q.copy()
+        self.time_limit_s = m.time_limit_s
+        self.failure: str | None = None
+        self.failure_detail: str | None = None
+        self.truncated = False
+        self.ended = False
+        self.was_grasped = False
+        self.prev_peak = 0.0
+        self.n_contact_records = 0
+        self.tau_applied = np.zeros(self.n_joints)
+        self.tau_baseline = m.baseline_torque()
+        self.last_tau_baseline = self.tau_baseline
+        self._hand_state()
+        self.d0 = max(float(np.hypot(*(self.hand - m.capture_point))), 1e-9)
+        self.d_prev = self.d0
+
+    def _hand_state(self) -> None:
+        w = self.mission.world
+        pose, J, _ = w.robot.end_effector_state(w.q, w.qd)
+        self.hand = pose[:2]
+        self.hand_velocity = J[:2] @ w.qd
+
+    # ---------------------------------------------------------------- actions
+    def torque(self, action: np.ndarray) -> np.ndarray:
+        a = np.clip(action, -1.0, 1.0)
+        if self.options.action_mode == "residual":
+            return np.clip(self.tau_baseline + self.residual_gain * a, -self.limit, self.limit)
+        return self.limit * a
+
+    def check_action(self, action) -> np.ndarray:
+        return check_action(action, (self.n_joints,))
+
+    # ---------------------------------------------------------------- step
+    def step(self, action: np.ndarray, reward_row: np.ndarray) -> None:
+        """Advance one control period with the (validated) action; fill ``reward_row`` (len(INPUTS))."""
+        if self.ended:
+            raise RuntimeError("no episode is running (not reset yet, or it has ended): call reset() before step()")
+        m, w = self.mission, self.mission.world
+        tau = self.torque(action)
+        self.tau_applied = tau
+        tau_b = self.tau_baseline
+        self.last_tau_baseline = tau_b
+        try:
+            m.apply(tau, tau_baseline=tau_b)
+        except DIVERGENCE_ERRORS as err:
+            self._diverged(err)
+        except ValueError as err:  # NaN in the state (the robot's input checks)
+            if np.all(np.isfinite(w.q)) and np.all(np.isfinite(w.qd)):
+                raise
+            self._diverged(err)
+        if self.failure is None and m.finished:
+            self.failure = failure_code(m.failure)
+            self.failure_detail = m.failure
+        if not self.ended and not m.finished and m.t >= self.time_limit_s - 1e-9:
+            self.truncated = True
+            self.failure, self.failure_detail = "time_limit", f"time limit {self.time_limit_s:.3f} s reached"
+        self.ended = self.failure is not None or m.finished
+        if not self.ended:
+            try:
+                self.tau_baseline = m.baseline_torque()
+            except DIVERGENCE_ERRORS as err:
+                self._diverged(err)
+                self.ended = True
+        if self.ended:
+            self.tau_baseline = np.zeros(self.n_joints)
+        self._hand_state()
+        self._reward_inputs(action, reward_row)
+
+    def _diverged(self, err: Exception) -> None:
+        self.failure = "diverged"
+        self.failure_detail = f"{type(err).__name__}: {err}"
+
+    def _reward_inputs(self, action, row: np.ndarray) -> None:
+        m, w = self.mission, self.mission.world
+        q, qd, rec = w.q, w.qd, w.record
+        grasped = bool(w.grasped)
+        if not self.was_grasped:
+            d = float(np.hypot(*(self.hand - m.capture_point)))
+            row[COL["progress"]] = (self.d_prev - d) / self.d0
+            self.d_prev = d
+        else:
+            row[COL["progress"]] = 0.0
+        row[COL["base_attitude_dev"]] = abs(q[2] - self.q0[2])
+        row[COL["base_position_dev"]] = math.hypot(q[0] - self.q0[0], q[1] - self.q0[1])
+        row[COL["base_speed"]] = math.hypot(qd[0], qd[1])
+        row[COL["base_rate"]] = abs(qd[2])
+        peak = float(rec.peak_contact_force_N)
+        row[COL["peak_rise_N"]] = peak - self.prev_peak
+        self.prev_peak = peak
+        n = len(rec.contact_force)
+        if n > self.n_contact_records:
+            f = np.asarray(rec.contact_force[self.n_contact_records:])
+            row[COL["step_force_N"]] = float(np.max(np.hypot(f[:, 0], f[:, 1])))
+            self.n_contact_records = n
+        else:
+            row[COL["step_force_N"]] = 0.0
+        row[COL["strain_energy_J"]] = m.history.strain_energy[-1] if self.failure != "diverged" else \
+            _safe_strain(w)
+        a = np.clip(action, -1.0, 1.0) if self.options.action_mode == "residual" else self.tau_applied / self.limit
+        row[COL["effort"]] = float(np.mean(a * a))
+        row[COL["captured"]] = float(grasped and not self.was_grasped)
+        self.was_grasped = grasped
+        row[COL["succeeded"]] = float(m.phase == Phase.DONE)
+        row[COL["failed"]] = float(self.failure is not None and self.failure != "time_limit")
+
+    # ---------------------------------------------------------------- observation
+    def raw_observation(self, out: np.ndarray) -> np.ndarray:
+        """The unscaled observation (observation.py's table) into ``out`` (layout.size,)."""
+        m, w, sl = self.mission, self.mission.world, self.layout.slices
+        q, qd = w.q, w.qd
+        out[sl["base_position"]] = q[:2] - self.q0[:2]
+        out[sl["base_attitude"]] = q[2] - self.q0[2]
+        out[sl["base_velocity"]] = qd[:2]
+        out[sl["base_rate"]] = qd[2]
+        out[sl["joint_angle"]] = q[self._joints]
+        out[sl["joint_rate"]] = qd[self._joints]
+        out[sl["tip_deflection"]] = q[self._tip_v] * self._inv_length
+        out[sl["tip_deflection_rate"]] = qd[self._tip_v] * self._inv_length
+        out[sl["hand_to_capture"]] = self.hand - m.capture_point
+        out[sl["hand_velocity"]] = self.hand_velocity
+        pose = w.target_pose()
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        ox, oy = self.handle_offset
+        out[sl["handle_to_hand"]] = (pose[0] + c * ox - s * oy - self.hand[0], pose[1] + s * ox + c * oy - self.hand[1])
+        out[sl["contact_force"]] = w.contact_force
+        out[sl["grasped"]] = float(w.grasped)
+        phase = sl["phase"]
+        out[phase] = 0.0
+        if m.phase in (Phase.APPROACH, Phase.CAPTURE, Phase.STABILISE) and not self.ended:
+            out[phase.start + int(m.phase) - int(Phase.APPROACH)] = 1.0
+        out[sl["time_left"]] = max(0.0, (self.time_limit_s - m.t) / self.time_limit_s)
+        out[sl["baseline_torque"]] = self.tau_baseline
+        return out
+
+    # ---------------------------------------------------------------- info
+    def end_info(self) -> dict:
+        """The mission metrics (``METRIC_KEYS``) and the failure detail, for the last step."""
+        info = dict(self.mission.metrics())
+        info["is_success"] = bool(self.mission.phase == Phase.DONE and self.failure is None)
+        info["failure_detail"] = self.failure_detail
+        info["episode_parameters"] = self.params.as_dict()
+        return info
+
+
+def _safe_strain(world) -> float:
+    try:
+        return float(world.robot.strain_energy(world.q))
+    except ValueError:
+        return 0.0
+
+
+def check_action(action, shape: tuple[int, ...]) -> np.ndarray:
+    """``action`` as a float64 array of ``shape``; ValueError for a wrong shape, dtype or a NaN/inf."""
+    try:
+        arr = np.asarray(action)
+    except Exception as err:  # noqa: BLE001 - anything that is not array-like
+        raise ValueError(f"action must be an array of shape {shape}, got {type(action).__name__}: {err}") from None
+    if arr.dtype.kind not in "fiu":
+        raise ValueError(f"action must be a numeric (float) array of shape {shape}, got dtype {arr.dtype}")
+    if arr.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {arr.shape}")
+    arr = arr.astype(np.float64, copy=False)
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"action contains NaN or infinity: {arr}")
+    return arr
+
+
+# ------------------------------------------------------------------------------ the env
+class FlexCaptureEnv(gym.Env):
+    """A free-floating space robot with flexible links captures a target at rest (paper phases).
+
+    ## Description
+    A rigid base satellite carries a planar serial arm of flexible Euler-Bernoulli links
+    (``FlexibleSpaceRobot``). At reset the mission observes the target's handle, plans a
+    reactionless (or generalized-Jacobian) hand path to it and then runs: APPROACH (computed
+    torque tracking), CAPTURE (hand impedance; the hand meets the handle with an impact, the grasp
+    closes by the capture condition), STABILISE (hold the joints, damp the links), DONE or FAILED
+    (``flexcapture_env.mission``). One env step is one control period of the mission
+    (10 ms for ``three_link``, 2 ms for ``paper_2link``); the physics runs at ``physics_dt_s``
+    under a zero-order hold. The policy acts on top of the baseline controller (residual RL) or
+    alone (direct torques).
+
+    ## Action space
+    ``Box(-1, 1, (n_joints,), float32)``; values outside [-1, 1] are clipped. With tau_b the
+    baseline torque and L the actuator limit ``config.control.torque_limit_Nm``:
+
+    * ``action_mode="residual"`` (default): tau = clip(tau_b + residual_scale * L * a, -L, L);
+      ``residual_scale`` (default 0.2) is the residual's full scale as a fraction of the limit.
+      A zero action reproduces the baseline controller exactly.
+    * ``action_mode="torque"``: tau = L * a, pure RL.
+
+    A NaN or infinite action, a wrong shape or a non-numeric dtype raises ``ValueError``.
+
+    ## Observation space
+    ``Box(-1e4, 1e4, (19 + 5 n,), float32)``, each physical quantity divided by a fixed scale
+    (``observation.SCALES``) so entries are of order one (clipped to the bounds, NaN -> 0):
+
+    | Num            | Observation                                          | Unit   | Scale     |
+    |----------------|------------------------------------------------------|--------|-----------|
+    | 0-1            | base position minus its start (x0, y0)               | m      | 0.01      |
+    | 2              | base attitude minus its start                        | rad    | 0.05      |
+    | 3-4            | base velocity                                        | m/s    | 0.005     |
+    | 5              | base angular rate                                    | rad/s  | 0.05      |
+    | 6 .. 5+n       | joint angles theta_i                                 | rad    | 1         |
+    | next n         | joint rates                                          | rad/s  | 0.2       |
+    | next n         | tip deflection of each link v_tip / L_i (strain gauge) | -    | 1e-3      |
+    | next n         | tip deflection rate d(v_tip / L_i)/dt                | 1/s    | 0.1       |
+    | next 2         | hand position minus the capture point                | m      | 0.1       |
+    | next 2         | hand velocity                                        | m/s    | 0.05      |
+    | next 2         | target handle minus hand position                    | m      | 0.1       |
+    | next 2         | measured contact force on the hand (period mean)     | N      | 10        |
+    | next 1         | grasp closed (0 / 1)                                 | -      | -         |
+    | next 3         | phase one-hot: APPROACH, CAPTURE, STABILISE          | -      | -         |
+    | next 1         | time left over the time limit, 1 -> 0                | -      | -         |
+    | last n         | the baseline torque over the actuator limit          | -      | limit     |
+
+    (n = 3 joints: 34 entries; n = 2: 29.) ``obs_noise_std`` adds Gaussian noise of that std
+    (in these units) to every measured entry (not the flags, phase, time and baseline torque),
+    from ``np_random``; None (default) means 0.01 when ``randomize`` else 0.
+
+    ## Rewards
+    A weighted sum of the terms in ``info["reward_terms"]`` (progress to the capture point, base
+    attitude / position / rate, impact peak and over-threshold force, link strain energy, control
+    effort, capture bonus, success bonus, failure penalty); weights ``reward_weights`` - defaults
+    and reasoning in ``flexcapture_env.envs.rewards``.
+
+    ## Starting state
+    Base at the origin at rest, joints at ``robot.initial_joint_angles_rad``, links undeformed;
+    the target at rest with its handle drawn in a box around ``target.handle_position_m``; target
+    mass and the plant's link stiffness and tip masses (vs. the controller's model) drawn per
+    episode (``randomization``). ``randomize=False``: the config's nominal episode.
+    ``reset(options={...})`` sets episode parameters directly (keys: handle_position_m,
+    target_mass_scale, link_stiffness_scale, tip_mass_scale; missing ones nominal).
+
+    ## Episode end
+    *terminated* when the mission is DONE (captured and stabilised, ``info["is_success"]``) or
+    FAILED; *truncated* at the mission's time limit (plan + capture timeout + stabilisation).
+    ``info["failure"]``: ``force_limit`` (contact force over ``capture.max_contact_force_N``),
+    ``escaped`` (target beyond the reach), ``timeout`` (no grasp within the capture timeout),
+    ``not_stabilised`` (joints still moving after phase 5), ``diverged`` (the simulator or a
+    controller broke down: ``SimulationDiverged``, ``ContactTooStiff``, a singular hand Jacobian),
+    ``time_limit`` (truncated); None otherwise. The registered ``max_episode_steps`` covers the
+    longest episode of the default options, so the env's own end comes first; with a higher
+    ``control_frequency_hz`` or a wider ``target_position_range_m`` pass ``max_episode_steps``
+    to ``gym.make`` (``capture_env.max_episode_steps_for(**kwargs)``, or -1 for none): a
+    ``TimeLimit`` cut carries no metrics (``episode_metrics()`` gives them).
+
+    ## Info
+    Every step: ``t`` [s], ``phase`` (name), ``tau_baseline``, ``tau_applied`` [N m],
+    ``reward_terms``, ``failure``. At the end of an episode also the mission metrics
+    ``is_success``, ``peak_impact_force_N``, ``max_base_attitude_dev_rad``,
+    ``base_position_drift_m``, ``tracking_rms_m``, ``residual_vibration_J``, ``capture_time_s``
+    (NaN if no capture), ``control_effort_N2m2s``, ``duration_s``, ``impulse_Ns``, plus
+    ``failure_detail`` (the mission's message) and ``episode_parameters``.
+
+    ## Arguments (all ``gym.make`` kwargs)
+    * ``config``: shipped config name, YAML path, dict or ``Config`` (default ``"three_link"``);
+    * ``control_frequency_hz``, ``physics_dt_s``: override ``mission.control_period_s`` (as
+      1 / f) and ``simulation.dt_s``; the period must be a multiple of the step;
+    * ``action_mode``, ``residual_scale``: above; ``reward_weights``: dict of term -> weight;
+    * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
+      ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
+      ``tip_mass_scale_range`` ((0.9, 1.1)): ``randomization``;
+    * ``obs_noise_std``: above;
+    * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link
+      bending drawn magnified), ``render_size`` ((640, 480) pixels): ``rendering``.
+
+    An unknown kwarg raises ``TypeError`` naming the valid ones; invalid values ``ValueError``.
+    """
+
+    metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
+
+    def __init__(self, render_mode: str | None = None, **kwargs):
+        self.options = EnvOptions.from_kwargs({"render_mode": render_mode, **kwargs})
+        self.render_mode = self.options.render_mode
+        self.task = CaptureTask(self.options)
+        self.config = self.task.config
+        n = self.task.n_joints
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        self.layout = self.task.layout
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(self.layout.size,), dtype=np.float32)
+        self.reward_function = RewardFunction(self.options.reward_weights, self.task.period,
+                                              self.config.capture.max_contact_force_N)
+        self._raw = np.zeros(self.layout.size)
+        self._reward_row = np.zeros((1, len(INPUTS)))
+        self._renderer = None
+        self.metadata = dict(self.metadata, render_fps=self._render_fps())
+
+    def _render_fps(self) -> int:
+        return max(1, int(round(1.0 / self.config.mission.control_period_s)))
+
+    # ---------------------------------------------------------------- accessors
+    @property
+    def mission(self) -> CaptureMission | None:
+        """The current episode's mission (its ``world``, ``plan``, ``history``)."""
+        return self.task.mission
+
+    @property
+    def episode_parameters(self) -> EpisodeParameters | None:
+        return self.task.params
+
+    def episode_metrics(self) -> dict:
+        """The current episode's metrics so far (the end-of-episode info)."""
+        if self.task.mission is None:
+            raise RuntimeError("call reset() first")
+        return self.task.end_info()
+
+    # ---------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.task.reset(self.np_random, options)
+        obs = self._observe()
+        info = {"t": self.task.mission.t, "phase": Phase(self.task.mission.phase).name,
+                "tau_baseline": self.task.tau_baseline.copy(), "episode_parameters": self.task.params.as_dict()}
+        if self.render_mode == "human":
+            self.render()
+        return obs, info
+
+    def step(self, action):
+        a = self.task.check_action(action)
+        task = self.task
+        task.step(a, self._reward_row[0])
+        terms = self.reward_function.terms(self._reward_row)
+        reward = float(RewardFunction.total(terms)[0])
+        obs = self._observe()
+        info = {"t": task.mission.t, "phase": Phase(task.mission.phase).name, "tau_baseline": task.last_tau_baseline.copy(),
+                "tau_applied": task.tau_applied.copy(), "reward_terms": {k: float(v[0]) for k, v in terms.items()},
+                "failure": task.failure}
+        terminated = task.ended and not task.truncated
+        truncated = task.truncated
+        if task.ended:
+            info.update(task.end_info())
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def _observe(self) -> np.ndarray:
+        self.task.raw_observation(self._raw)
+        std = self.options.noise_std
+        return self.layout.scale(self._raw, std, self.np_random if std > 0 else None)
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        if self.task.mission is None:
+            raise RuntimeError("call reset() before render()")
+        if self._renderer is None:
+            from flexcapture_env.envs.rendering import CaptureRenderer
+
+            self._renderer = CaptureRenderer(self.config, size=self.options.render_size,
+                                             deformation_scale=self.options.render_deformation_scale,
+                                             human=self.render_mode == "human", fps=self.metadata["render_fps"])
+        frame = self._renderer.draw(self.task.mission, self.task.tau_applied)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+        super().close()

@@ -1,0 +1,171 @@
+"""Episode randomisation of ``FlexCaptureEnv``: the target and the plant's model error.
+
+Each reset draws, from the env's ``np_random`` only and always in this order,
+
+1. the target's handle position: uniform in the box ``config.target.handle_position_m +-
+   target_position_range_m`` (per axis; a float or an (x, y) pair of half-widths) [m];
+2. the target mass scale: log-uniform in ``target_mass_scale_range``; the target's mass and
+   inertia are both multiplied by it (the same body, denser or lighter);
+3. per link, the plant's Young's modulus scale: log-uniform in ``link_stiffness_scale_range``;
+4. per link, the plant's tip-mass scale: log-uniform in ``tip_mass_scale_range``.
+
+Log-uniform, so a range like (0.8, 1.25) is symmetric about the nominal 1. Items 3-4 are the
+model error: the plant (the world) is built from the scaled robot config, while the controller's
+model stays ``estimated_model(config)`` of the nominal config (which carries the config's own
+``control.model_error``). A handle position the planner cannot reach (``CaptureMission`` raises
+``ValueError``) is rejected and the whole draw repeated, up to :data:`MAX_DRAWS` times.
+
+The defaults are modest (+-5 cm, mass x0.8-1.25, stiffness and tip masses +-10 %): the
+zero-residual baseline still captures the target in most episodes (measured by
+``benchmarks/bench_env.py --success-rate``), and the residual policy has room to do better.
+``randomize=False`` gives the nominal episode (config values, exact plant).
+"""
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from flexcapture_env.config import Config, RobotConfig
+from flexcapture_env.mission import CaptureMission
+from flexcapture_env.model.robot import FlexibleSpaceRobot
+from flexcapture_env.model.target import TargetBody
+
+#: handle positions drawn before giving up on a reachable one
+MAX_DRAWS = 25
+
+DEFAULT_TARGET_POSITION_RANGE_M = 0.05
+DEFAULT_TARGET_MASS_SCALE_RANGE = (0.8, 1.25)
+DEFAULT_LINK_STIFFNESS_SCALE_RANGE = (0.9, 1.1)
+DEFAULT_TIP_MASS_SCALE_RANGE = (0.9, 1.1)
+
+
+def _scale_range(name: str, value) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (low, high) of positive factors, got {value!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
+        raise ValueError(f"{name} must satisfy 0 < low <= high (finite), got {value!r}")
+    return lo, hi
+
+
+def _half_widths(value) -> tuple[float, float]:
+    arr = np.asarray(value, dtype=float) if not isinstance(value, str) else np.array([np.nan])
+    if arr.ndim == 0:
+        arr = np.array([float(arr), float(arr)])
+    if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise ValueError(f"target_position_range_m must be a half-width >= 0 [m] or a pair (x, y) of them, "
+                         f"got {value!r}")
+    return float(arr[0]), float(arr[1])
+
+
+@dataclass(frozen=True)
+class RandomizationRanges:
+    """The ranges of the draws (module docstring); validated on construction."""
+
+    target_position_range_m: tuple[float, float] = (DEFAULT_TARGET_POSITION_RANGE_M,) * 2
+    target_mass_scale_range: tuple[float, float] = DEFAULT_TARGET_MASS_SCALE_RANGE
+    link_stiffness_scale_range: tuple[float, float] = DEFAULT_LINK_STIFFNESS_SCALE_RANGE
+    tip_mass_scale_range: tuple[float, float] = DEFAULT_TIP_MASS_SCALE_RANGE
+
+    def __post_init__(self):
+        object.__setattr__(self, "target_position_range_m", _half_widths(self.target_position_range_m))
+        for name in ("target_mass_scale_range", "link_stiffness_scale_range", "tip_mass_scale_range"):
+            object.__setattr__(self, name, _scale_range(name, getattr(self, name)))
+
+
+@dataclass(frozen=True)
+class EpisodeParameters:
+    """What one reset drew (or the nominal values)."""
+
+    handle_position_m: tuple[float, float]
+    target_mass_scale: float = 1.0
+    link_stiffness_scale: tuple[float, ...] = ()
+    tip_mass_scale: tuple[float, ...] = ()
+
+    @classmethod
+    def nominal(cls, config: Config) -> "EpisodeParameters":
+        n = config.robot.n_links
+        return cls(tuple(float(x) for x in config.target.handle_position_m), 1.0, (1.0,) * n, (1.0,) * n)
+
+    def as_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+def _log_uniform(rng: np.random.Generator, lo: float, hi: float, size=None):
+    return np.exp(rng.uniform(np.log(lo), np.log(hi), size=size))
+
+
+def sample_parameters(rng: np.random.Generator, config: Config, ranges: RandomizationRanges) -> EpisodeParameters:
+    """One draw (module docstring, items 1-4), from ``rng`` only."""
+    n = config.robot.n_links
+    centre = np.asarray(config.target.handle_position_m, dtype=float)
+    half = np.asarray(ranges.target_position_range_m)
+    handle = centre + rng.uniform(-1.0, 1.0, size=2) * half
+    mass = float(_log_uniform(rng, *ranges.target_mass_scale_range))
+    stiffness = _log_uniform(rng, *ranges.link_stiffness_scale_range, size=n)
+    tip = _log_uniform(rng, *ranges.tip_mass_scale_range, size=n)
+    return EpisodeParameters((float(handle[0]), float(handle[1])), mass, tuple(float(s) for s in stiffness),
+                             tuple(float(s) for s in tip))
+
+
+def plant_robot_config(robot: RobotConfig, stiffness_scale: Sequence[float], tip_mass_scale: Sequence[float]) -> RobotConfig:
+    """``robot`` with link k's Young's modulus times ``stiffness_scale[k]`` and its tip mass times
+    ``tip_mass_scale[k]`` (the true plant of a model-error episode)."""
+    if len(stiffness_scale) != robot.n_links or len(tip_mass_scale) != robot.n_links:
+        raise ValueError(f"need {robot.n_links} stiffness and tip-mass scales, got {len(stiffness_scale)} and "
+                         f"{len(tip_mass_scale)}")
+    links = tuple(
+        dataclasses.replace(link, youngs_modulus_Pa=link.youngs_modulus_Pa * float(s),
+                            tip_mass_kg=link.tip_mass_kg * float(m))
+        for link, s, m in zip(robot.links, stiffness_scale, tip_mass_scale)
+    )
+    return dataclasses.replace(robot, links=links)
+
+
+def episode_config(config: Config, params: EpisodeParameters) -> Config:
+    """The mission's config: the target's mass and inertia scaled."""
+    if params.target_mass_scale == 1.0:
+        return config
+    target = dataclasses.replace(config.target, mass_kg=config.target.mass_kg * params.target_mass_scale,
+                                 inertia_kgm2=config.target.inertia_kgm2 * params.target_mass_scale)
+    return dataclasses.replace(config, target=target)
+
+
+class MissionFactory:
+    """Builds the mission of an episode; caches the nominal plant and the controller's model."""
+
+    def __init__(self, config: Config, model: FlexibleSpaceRobot):
+        self.config = config
+        self.model = model
+        self._nominal_plant: FlexibleSpaceRobot | None = None
+
+    def plant(self, params: EpisodeParameters) -> FlexibleSpaceRobot:
+        n = self.config.robot.n_links
+        if tuple(params.link_stiffness_scale) in ((), (1.0,) * n) and tuple(params.tip_mass_scale) in ((), (1.0,) * n):
+            if self._nominal_plant is None:
+                self._nominal_plant = FlexibleSpaceRobot(self.config)
+            return self._nominal_plant
+        return FlexibleSpaceRobot(plant_robot_config(self.config.robot, params.link_stiffness_scale,
+                                                     params.tip_mass_scale))
+
+    def build(self, params: EpisodeParameters) -> CaptureMission:
+        """The mission; ValueError from the planner when the handle is out of reach."""
+        cfg = episode_config(self.config, params)
+        target = TargetBody.at_rest(cfg.target, handle_position_m=params.handle_position_m)
+        return CaptureMission(cfg, target=target, plant=self.plant(params), model=self.model)
+
+    def sample(self, rng: np.random.Generator, ranges: RandomizationRanges) -> tuple[EpisodeParameters, CaptureMission]:
+        """Draw until the planner accepts the target (module docstring)."""
+        last: Exception | None = None
+        for _ in range(MAX_DRAWS):
+            params = sample_parameters(rng, self.config, ranges)
+            try:
+                return params, self.build(params)
+            except ValueError as err:
+                last = err
+        raise RuntimeError(f"{MAX_DRAWS} randomised targets in a row could not be planned (last: {last}); "
+                           f"narrow target_position_range_m") from last

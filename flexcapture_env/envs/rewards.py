@@ -1,0 +1,153 @@
+"""The reward of ``FlexCaptureEnv``: a weighted sum of separately reported terms.
+
+``reward = sum(info["reward_terms"].values())``; each term is already weighted (its sign
+included), so the dict shows what every objective contributed to this step. Weights are the
+``reward_weights`` kwarg (a partial dict overrides :data:`DEFAULT_WEIGHTS`; every weight >= 0).
+With dt the control period, s(x) = x^2 / (1 + x^2) a cost that grows quadratically for small x
+and saturates at 1, and a the action:
+
+==============  =============================================================  =======
+term            per step                                                       weight
+==============  =============================================================  =======
+progress        + w (d_prev - d) / d_0, d = |hand - capture point|, until       1.0
+                the grasp (potential-based shaping: sums to (d_0 - d_grasp)/d_0
+                over an episode, so it cannot be farmed)
+base_attitude   - w dt s(dtheta_0 / 0.05 rad), base attitude deviation          0.1
+base_position   - w dt s(|dp_0| / 0.01 m), base drift from the start             0.1
+base_rate       - w dt s(sqrt((|v_0| / 0.005 m/s)^2 + (omega_0 / 0.05 rad/s)^2))  0.1
+impact_peak     - w (rise of the episode's peak contact force this step) /       1.0
+                F_max (sums to peak / F_max, F_max = capture.max_contact_force_N)
+impact_over     - w min(1, max(0, F_step - F_th) / (F_max - F_th)), F_step the    1.0
+                largest contact force this step, F_th = 0.25 F_max
+vibration       - w dt s(V / 1e-3 J), V the links' strain energy                 0.1
+effort          - w dt mean(a^2) (residual mode: the residual; torque mode: the   0.05
+                torque over its limit)
+capture         + w once, on the step the grasp closes                           5.0
+success         + w once, when the mission ends captured and stabilised (DONE)   5.0
+failure         - w once, when the mission fails (or the physics diverges)       10.0
+==============  =============================================================  =======
+
+Reasoning behind the defaults:
+
+* The reference values inside the costs are the observation scales (``observation.SCALES``):
+  a deviation the size of a typical baseline excursion costs about half its weight.
+* Every running cost is bounded by its weight per second, so all of them together cost at
+  most 0.45 per second, < 5 over the ~10 s time limit of ``three_link``: no disturbance makes
+  failing early (- 10) better than carrying on, and a captured-and-stabilised episode (+ 10
+  plus up to 1 of progress) always beats a failed one.
+* The running costs are per second (times dt), so episode totals do not depend on the control
+  frequency. The impact terms are per event, not per second: a 20 ms impact matters as much as
+  a long push.
+* Capture and success are split so a policy gets a signal as soon as it grasps, before
+  learning to stabilise; the failure penalty outweighs the capture bonus, so grasping and then
+  breaking the force limit or failing to stabilise is worse than a careful timeout.
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from flexcapture_env.envs.observation import SCALES
+
+#: term -> default weight (see the module docstring).
+DEFAULT_WEIGHTS: dict[str, float] = {
+    "progress": 1.0,
+    "base_attitude": 0.1,
+    "base_position": 0.1,
+    "base_rate": 0.1,
+    "impact_peak": 1.0,
+    "impact_over": 1.0,
+    "vibration": 0.1,
+    "effort": 0.05,
+    "capture": 5.0,
+    "success": 5.0,
+    "failure": 10.0,
+}
+TERMS = tuple(DEFAULT_WEIGHTS)
+#: strain energy at which the vibration cost is half its weight [J]
+VIBRATION_REF_J = 1e-3
+#: impact_over threshold as a fraction of the force limit
+IMPACT_THRESHOLD_FRACTION = 0.25
+
+#: columns of the per-step reward input array (one row per robot), built by the env
+INPUTS = (
+    "progress",          # (d_prev - d) / d_0, zero after the grasp
+    "base_attitude_dev",  # rad
+    "base_position_dev",  # m
+    "base_speed",        # |v_0| m/s
+    "base_rate",         # omega_0 rad/s
+    "peak_rise_N",       # rise of the running peak contact force this step
+    "step_force_N",      # largest contact force this step
+    "strain_energy_J",
+    "effort",            # mean(a^2)
+    "captured",          # 1 on the grasp step
+    "succeeded",         # 1 on DONE
+    "failed",            # 1 on failure
+)
+COL = {name: i for i, name in enumerate(INPUTS)}
+
+
+def resolve_weights(weights: Mapping[str, float] | None) -> dict[str, float]:
+    """The defaults updated by ``weights``; ValueError naming the valid terms for an unknown key,
+    or for a negative / non-finite weight."""
+    out = dict(DEFAULT_WEIGHTS)
+    if weights is None:
+        return out
+    if not isinstance(weights, Mapping):
+        raise ValueError(f"reward_weights must be a dict of term -> weight, got {type(weights).__name__}")
+    for key, value in weights.items():
+        if key not in out:
+            raise ValueError(f"reward_weights: unknown term {key!r}; valid terms: {', '.join(TERMS)}")
+        try:
+            w = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"reward_weights[{key!r}] must be a number, got {value!r}") from None
+        if not np.isfinite(w) or w < 0:
+            raise ValueError(f"reward_weights[{key!r}] must be finite and >= 0 (the sign is fixed by the term), "
+                             f"got {value!r}")
+        out[key] = w
+    return out
+
+
+def _sat(x: np.ndarray) -> np.ndarray:
+    x2 = x * x
+    return x2 / (1.0 + x2)
+
+
+class RewardFunction:
+    """Vectorised reward: ``terms(inputs)`` for an (N, len(INPUTS)) array -> dict of (N,) arrays."""
+
+    def __init__(self, weights: Mapping[str, float] | None, control_period_s: float, max_contact_force_N: float):
+        self.weights = resolve_weights(weights)
+        self.dt = float(control_period_s)
+        self.f_max = float(max_contact_force_N)
+        self.f_threshold = IMPACT_THRESHOLD_FRACTION * self.f_max
+
+    def terms(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        w, dt = self.weights, self.dt
+        c = COL
+        base_rate = np.sqrt((x[:, c["base_speed"]] / SCALES["base_velocity"]) ** 2
+                            + (x[:, c["base_rate"]] / SCALES["base_rate"]) ** 2)
+        over = np.clip((x[:, c["step_force_N"]] - self.f_threshold) / (self.f_max - self.f_threshold), 0.0, 1.0)
+        return {
+            "progress": w["progress"] * x[:, c["progress"]],
+            "base_attitude": -w["base_attitude"] * dt * _sat(x[:, c["base_attitude_dev"]] / SCALES["base_attitude"]),
+            "base_position": -w["base_position"] * dt * _sat(x[:, c["base_position_dev"]] / SCALES["base_position"]),
+            "base_rate": -w["base_rate"] * dt * _sat(base_rate),
+            "impact_peak": -w["impact_peak"] * x[:, c["peak_rise_N"]] / self.f_max,
+            "impact_over": -w["impact_over"] * over,
+            "vibration": -w["vibration"] * dt * _sat(x[:, c["strain_energy_J"]] / VIBRATION_REF_J),
+            "effort": -w["effort"] * dt * x[:, c["effort"]],
+            "capture": w["capture"] * x[:, c["captured"]],
+            "success": w["success"] * x[:, c["succeeded"]],
+            "failure": -w["failure"] * x[:, c["failed"]],
+        }
+
+    @staticmethod
+    def total(terms: Mapping[str, np.ndarray]) -> np.ndarray:
+        """Sum of the terms, in the order of :data:`TERMS` (so single and vector envs agree bitwise)."""
+        out = np.zeros_like(terms[TERMS[0]])
+        for name in TERMS:
+            out = out + terms[name]
+        return out

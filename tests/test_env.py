@@ -1,0 +1,442 @@
+"""The Gymnasium environment (issue 5): API checks, determinism, baseline equivalence, bad input,
+vector env, rendering. Short episodes where possible; the full-episode tests run ~1-2 s each."""
+from __future__ import annotations
+
+import dataclasses
+import importlib.util
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from flexcapture_env import FlexibleSpaceRobot, SimulationDiverged, load_config
+from flexcapture_env.control.model_error import estimated_model
+from flexcapture_env.envs import FAILURE_CODES, FlexCaptureEnv, FlexCaptureVectorEnv
+from flexcapture_env.envs.capture_env import failure_code, max_episode_steps_for, rigid_hand_start
+from flexcapture_env.envs.observation import ObservationLayout
+from flexcapture_env.envs.rewards import DEFAULT_WEIGHTS, TERMS
+from flexcapture_env.mission import CaptureMission, Phase
+from flexcapture_env.model.target import TargetBody
+from flexcapture_env.registration import ENV_CONFIGS, register_envs
+
+register_envs()
+
+IDS = ("FlexCapture-v0", "FlexCapturePaper-v0")
+METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad", "base_position_drift_m",
+               "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s", "duration_s",
+               "impulse_Ns")
+
+
+def make(env_id="FlexCapture-v0", **kwargs):
+    return gym.make(f"flexcapture_env:{env_id}", **kwargs)
+
+
+def zeros(env):
+    return np.zeros(env.action_space.shape, dtype=np.float32)
+
+
+# ------------------------------------------------------------------------------ registration
+def test_registration_specs():
+    for env_id, config in ENV_CONFIGS.items():
+        spec = gym.spec(env_id)
+        assert spec.entry_point == "flexcapture_env.envs.capture_env:FlexCaptureEnv"
+        assert spec.vector_entry_point == "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
+        assert spec.kwargs == {"config": config}
+        assert spec.max_episode_steps == max_episode_steps_for(config=config)
+    register_envs()  # idempotent
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_time_limit_covers_the_mission(env_id):
+    """The registered TimeLimit is longer than the mission of the farthest randomised target."""
+    env = make(env_id)
+    cfg = env.unwrapped.config
+    robot = FlexibleSpaceRobot(cfg)
+    np.testing.assert_allclose(rigid_hand_start(cfg), robot.end_effector(robot.zero_state()[0])[:2], atol=1e-12)
+    centre, hand0 = np.asarray(cfg.target.handle_position_m), rigid_hand_start(cfg)
+    corners = [centre + 0.05 * np.array([sx, sy]) for sx in (-1, 1) for sy in (-1, 1)]
+    corner = max(corners, key=lambda c: np.hypot(*(c - hand0)))
+    _, info = env.reset(seed=0, options={"handle_position_m": corner})
+    steps = int(np.ceil(env.unwrapped.mission.time_limit_s / cfg.mission.control_period_s))
+    assert steps <= env.spec.max_episode_steps
+
+
+# ------------------------------------------------------------------------------ checkers
+@pytest.mark.parametrize("env_id", IDS)
+def test_env_checkers(env_id):
+    from gymnasium.utils.env_checker import check_env as gym_check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = make(env_id, render_mode="rgb_array")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        gym_check_env(env.unwrapped, skip_render_check=False)
+        sb3_check_env(env, warn=True, skip_render_check=False)
+    env.close()
+    checker = [str(w.message) for w in caught if "gymnasium" in w.filename or "stable_baselines3" in w.filename]
+    assert not checker  # no checker warning either
+
+
+# ------------------------------------------------------------------------------ determinism
+def _rollout(seed, n_steps=200, **kwargs):
+    env = make(**kwargs)
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(123)
+    observations, rewards = [obs], []
+    for _ in range(n_steps):
+        obs, r, term, trunc, _ = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        observations.append(obs)
+        rewards.append(r)
+        assert not (term or trunc)
+    return np.array(observations), np.array(rewards), env.unwrapped.episode_parameters
+
+
+def test_same_seed_same_actions_is_bitwise_identical():
+    o1, r1, p1 = _rollout(7)  # default kwargs: randomised target, model error and observation noise
+    o2, r2, p2 = _rollout(7)
+    assert o1.tobytes() == o2.tobytes()
+    assert r1.tobytes() == r2.tobytes()
+    assert p1 == p2
+    o3, _, p3 = _rollout(8, n_steps=1)
+    assert p3.handle_position_m != p1.handle_position_m
+    assert p3.target_mass_scale != p1.target_mass_scale
+    assert not np.array_equal(o3[0], o1[0])
+
+
+def test_nominal_episode_is_the_config():
+    env = make(randomize=False)
+    _, info = env.reset(seed=3)
+    p = env.unwrapped.episode_parameters
+    cfg = env.unwrapped.config
+    assert p.handle_position_m == tuple(cfg.target.handle_position_m)
+    assert p.target_mass_scale == 1.0 and set(p.link_stiffness_scale) == {1.0} and set(p.tip_mass_scale) == {1.0}
+    assert env.unwrapped.options.noise_std == 0.0
+    handle = env.unwrapped.mission.target.handle_point()
+    np.testing.assert_allclose(handle, cfg.target.handle_position_m, atol=1e-15)
+
+
+def test_randomisation_within_ranges():
+    env = make(target_position_range_m=0.03, target_mass_scale_range=(0.9, 1.1))
+    cfg = env.unwrapped.config
+    for seed in range(5):
+        env.reset(seed=seed)
+        p = env.unwrapped.episode_parameters
+        assert np.all(np.abs(np.subtract(p.handle_position_m, cfg.target.handle_position_m)) <= 0.03)
+        assert 0.9 <= p.target_mass_scale <= 1.1
+        assert all(0.9 <= s <= 1.1 for s in p.link_stiffness_scale + p.tip_mass_scale)
+        m = env.unwrapped.mission
+        assert m.target.config.mass_kg == pytest.approx(cfg.target.mass_kg * p.target_mass_scale)
+        links = m.plant.robot_config.links
+        for k, link in enumerate(links):  # plant scaled, controller model nominal
+            assert link.youngs_modulus_Pa == pytest.approx(cfg.robot.links[k].youngs_modulus_Pa * p.link_stiffness_scale[k])
+            assert link.tip_mass_kg == pytest.approx(cfg.robot.links[k].tip_mass_kg * p.tip_mass_scale[k])
+        assert m.model.robot_config.links == cfg.robot.links
+
+
+# ------------------------------------------------------------------------------ baseline equivalence
+def test_zero_residual_equals_the_baseline_mission():
+    """A full randomised episode with zero actions equals CaptureMission run directly on the same
+    target, plant and model: states and torques at every control period, and the metrics."""
+    env = make()
+    env.reset(seed=11)
+    u = env.unwrapped
+    p = u.episode_parameters
+    nominal = load_config("three_link")
+    # the same episode, built independently from the public API
+    target_cfg = dataclasses.replace(nominal.target, mass_kg=nominal.target.mass_kg * p.target_mass_scale,
+                                     inertia_kgm2=nominal.target.inertia_kgm2 * p.target_mass_scale)
+    cfg = dataclasses.replace(nominal, target=target_cfg)
+    links = tuple(dataclasses.replace(link, youngs_modulus_Pa=link.youngs_modulus_Pa * s, tip_mass_kg=link.tip_mass_kg * m)
+                  for link, s, m in zip(nominal.robot.links, p.link_stiffness_scale, p.tip_mass_scale))
+    plant = FlexibleSpaceRobot(dataclasses.replace(nominal.robot, links=links))
+    direct = CaptureMission(cfg, target=TargetBody.at_rest(target_cfg, handle_position_m=p.handle_position_m),
+                            plant=plant, model=estimated_model(nominal))
+    worst = 0.0
+    while True:
+        tau_direct = direct.baseline_torque()
+        direct.apply(tau_direct, tau_baseline=tau_direct)
+        _, reward, term, trunc, info = env.step(zeros(env))
+        w, d = u.mission.world, direct.world
+        worst = max(worst, np.max(np.abs(w.q - d.q)), np.max(np.abs(w.qd - d.qd)),
+                    np.max(np.abs(info["tau_applied"] - tau_direct)), np.max(np.abs(info["tau_baseline"] - tau_direct)))
+        assert u.mission.phase == direct.phase
+        if term or trunc:
+            break
+    assert direct.finished
+    assert worst <= 1e-9
+    assert term and not trunc and info["is_success"] and info["failure"] is None
+    expected = direct.metrics()
+    for key in METRIC_KEYS:
+        assert key in info
+        np.testing.assert_allclose(info[key], expected[key], rtol=0, atol=1e-9)
+    assert info["capture_time_s"] > 0 and info["reward_terms"]["success"] == DEFAULT_WEIGHTS["success"]
+
+
+def test_action_mapping():
+    env = make(randomize=False)
+    env.reset(seed=0)
+    limit = np.asarray(env.unwrapped.config.control.torque_limit_Nm)
+    for _ in range(30):
+        env.step(zeros(env))
+    a = np.array([1.0, -0.5, 3.0], dtype=np.float32)  # 3.0 is clipped to 1
+    tau_b = env.unwrapped.task.tau_baseline.copy()
+    _, _, _, _, info = env.step(a)
+    np.testing.assert_array_equal(info["tau_baseline"], tau_b)
+    np.testing.assert_allclose(info["tau_applied"], np.clip(tau_b + 0.2 * limit * np.clip(a, -1, 1), -limit, limit))
+
+    env = make(action_mode="torque", residual_scale=0.5, randomize=False)
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([0.1, -1.0, 0.5], dtype=np.float32))
+    np.testing.assert_allclose(info["tau_applied"], limit * np.array([0.1, -1.0, 0.5], dtype=np.float32))
+
+
+def test_reward_terms_sum_to_the_reward():
+    env = make(reward_weights={"effort": 1.0, "progress": 2.0})
+    env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        _, r, _, _, info = env.step(rng.uniform(-1, 1, 3).astype(np.float32))
+        terms = info["reward_terms"]
+        assert tuple(terms) == TERMS
+        assert sum(terms.values()) == pytest.approx(r, abs=1e-12)
+        assert terms["effort"] < 0 and all(terms[k] <= 0 for k in ("base_attitude", "base_position", "vibration"))
+    assert env.unwrapped.reward_function.weights["progress"] == 2.0
+
+
+def test_observation_layout_is_documented():
+    layout = ObservationLayout.build(3, [20.0, 10.0, 5.0])
+    assert layout.size == 34 == len(layout.names())
+    assert ObservationLayout.build(2, [2.0, 1.0]).size == 29
+    env = make(randomize=False)
+    obs, _ = env.reset(seed=0)
+    sl = env.unwrapped.layout.slices
+    assert obs.dtype == np.float32 and obs.shape == (34,)
+    np.testing.assert_allclose(obs[sl["joint_angle"]], load_config("three_link").robot.initial_joint_angles_rad, atol=1e-6)
+    assert obs[sl["phase"]].tolist() == [1.0, 0.0, 0.0] and obs[sl["time_left"]][0] == 1.0
+    assert obs[sl["grasped"]][0] == 0.0
+    assert np.all(obs[sl["base_position"]] == 0) and np.all(obs[sl["contact_force"]] == 0)
+    assert 1.0 < np.hypot(*obs[sl["hand_to_capture"]]) < 5.0  # ~0.29 m over the 0.1 m scale
+
+
+# ------------------------------------------------------------------------------ episode ends
+def test_failure_codes():
+    assert failure_code(None) is None
+    assert failure_code("contact force 250.0 N above the limit 200 N at t = 4.5 s") == "force_limit"
+    assert failure_code("target escaped: handle 3.4 m from joint 1") == "escaped"
+    assert failure_code("no grasp within 3 s of the planned arrival") == "timeout"
+    assert failure_code("not stabilised: a joint still turns at 0.1 rad/s") == "not_stabilised"
+    assert failure_code("SimulationDiverged: t = 1 s") == "diverged"
+    assert set(FAILURE_CODES) >= {"force_limit", "escaped", "timeout", "not_stabilised", "diverged"}
+
+
+def test_force_limit_failure_terminates_with_metrics():
+    cfg = load_config("paper_2link", overrides={"capture": {"max_contact_force_N": 0.5}})
+    env = make("FlexCapturePaper-v0", config=cfg, randomize=False)
+    env.reset(seed=0)
+    while True:
+        _, r, term, trunc, info = env.step(zeros(env))
+        if term or trunc:
+            break
+    assert term and not trunc
+    assert info["failure"] == "force_limit" and "above the limit" in info["failure_detail"]
+    assert info["is_success"] is False and info["reward_terms"]["failure"] == -DEFAULT_WEIGHTS["failure"]
+    assert np.isnan(info["capture_time_s"]) and info["peak_impact_force_N"] > 0.5
+    assert set(METRIC_KEYS) <= set(info)
+
+
+def test_divergence_ends_the_episode(monkeypatch):
+    env = make(randomize=False)
+    env.reset(seed=0)
+    env.step(zeros(env))
+
+    def broken(*args, **kwargs):
+        raise SimulationDiverged("t = 0.01 s: step failed")
+
+    monkeypatch.setattr(env.unwrapped.mission.world, "step", broken)
+    obs, r, term, trunc, info = env.step(zeros(env))
+    assert term and not trunc and info["failure"] == "diverged"
+    assert "SimulationDiverged" in info["failure_detail"] and np.all(np.isfinite(obs))
+    assert set(METRIC_KEYS) <= set(info) and info["is_success"] is False
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(zeros(env))
+
+
+def test_time_limit_truncates():
+    env = make(max_episode_steps=5)
+    env.reset(seed=0)
+    for k in range(5):
+        _, _, term, trunc, _ = env.step(zeros(env))
+    assert trunc and not term
+    assert set(METRIC_KEYS) <= set(env.unwrapped.episode_metrics())
+
+
+# ------------------------------------------------------------------------------ bad input
+def test_bad_actions_raise_value_error():
+    env = make(randomize=False)
+    env.reset(seed=0)
+    for bad, match in [(np.array([np.nan, 0, 0]), "NaN"), (np.array([0, np.inf, 0]), "NaN or infinity"),
+                       (np.zeros(2), "shape"), (np.zeros((1, 3)), "shape"), (np.array(["a", "b", "c"]), "dtype"),
+                       (np.array([True, False, True]), "dtype"), (None, "dtype"), ("abc", "dtype")]:
+        with pytest.raises(ValueError, match=match):
+            env.unwrapped.step(bad)
+    env.unwrapped.step([0, 0, 0])  # a list of numbers is fine
+    env.unwrapped.step(np.zeros(3, dtype=np.float64))
+
+
+def test_bad_kwargs():
+    with pytest.raises(TypeError, match=r"valid ones: config, .*residual_scale") as err:
+        make(residual_scal=0.1)
+    assert "did you mean 'residual_scale'" in str(err.value)
+    for kwargs, match in [({"action_mode": "velocity"}, "action_mode"), ({"residual_scale": -1}, "residual_scale"),
+                          ({"reward_weights": {"speed": 1.0}}, "valid terms: progress"),
+                          ({"reward_weights": {"failure": -1.0}}, ">= 0"),
+                          ({"config": "no_such_config"}, "unknown config name"),
+                          ({"control_frequency_hz": 300.0}, "whole multiple"),
+                          ({"target_mass_scale_range": (1.2, 0.8)}, "low <= high"),
+                          ({"target_position_range_m": -0.1}, "half-width"),
+                          ({"obs_noise_std": -1.0}, "obs_noise_std"), ({"render_mode": "ansi"}, "render_mode")]:
+        with pytest.raises(ValueError, match=match), warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # gym.make's own warning about render_mode="ansi"
+            make(**kwargs)
+    env = make()
+    with pytest.raises(RuntimeError, match="reset"):
+        env.unwrapped.step(np.zeros(3))
+    with pytest.raises(ValueError, match="valid keys"):
+        env.reset(seed=0, options={"handle": (2.8, 0.4)})
+
+
+def test_overrides_of_rates():
+    env = make(control_frequency_hz=50.0, physics_dt_s=0.002, randomize=False)
+    env.reset(seed=0)
+    m = env.unwrapped.mission
+    assert m.settings.control_period_s == pytest.approx(0.02) and m.n_sub == 10
+    env.step(zeros(env))
+    assert m.t == pytest.approx(0.02)
+
+
+# ------------------------------------------------------------------------------ vector env
+def _single_rollouts(seeds, actions, **kwargs):
+    out_obs, out_rew = [], []
+    for i, seed in enumerate(seeds):
+        env = make(**kwargs)
+        obs, _ = env.reset(seed=seed)
+        o, r = [obs], []
+        for a in actions:
+            obs, rew, term, trunc, _ = env.step(a[i])
+            o.append(obs)
+            r.append(rew)
+            if term or trunc:  # the vector env autoresets at the next step (NEXT_STEP)
+                raise AssertionError("episode ended in a short rollout")
+        out_obs.append(o)
+        out_rew.append(r)
+    return np.array(out_obs).transpose(1, 0, 2), np.array(out_rew).T
+
+
+def test_make_vec_matches_single_envs():
+    n, steps = 3, 60
+    actions = np.random.default_rng(5).uniform(-1, 1, (steps, n, 3)).astype(np.float32)
+    venv = gym.make_vec("flexcapture_env:FlexCapture-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    assert isinstance(venv.unwrapped, FlexCaptureVectorEnv)
+    assert venv.metadata["autoreset_mode"] == gym.vector.AutoresetMode.NEXT_STEP
+    assert venv.single_observation_space.shape == (34,) and venv.action_space.shape == (n, 3)
+    obs, info = venv.reset(seed=20)
+    vo, vr = [obs], []
+    for a in actions:
+        obs, rew, term, trunc, info = venv.step(a)
+        vo.append(obs)
+        vr.append(rew)
+    so, sr = _single_rollouts([20, 21, 22], actions)
+    assert np.array(vo).tobytes() == so.tobytes()
+    assert np.array(vr).tobytes() == sr.tobytes()
+    assert info["tau_applied"].shape == (n, 3) and set(info["reward_terms"]) >= set(TERMS)
+    np.testing.assert_allclose(sum(info["reward_terms"][k] for k in TERMS), rew, atol=1e-12)
+    venv.close()
+    # robots sharded over worker processes: the same numbers
+    venv = FlexCaptureVectorEnv(num_envs=n, num_workers=2)
+    obs, _ = venv.reset(seed=20)
+    wo, wr = [obs], []
+    for a in actions[:20]:
+        obs, rew, _, _, _ = venv.step(a)
+        wo.append(obs)
+        wr.append(rew)
+    venv.close()
+    assert np.array(wo).tobytes() == so[:21].tobytes()
+    assert np.array(wr).tobytes() == sr[:20].tobytes()
+
+
+def test_vector_env_autoreset_next_step_and_same_step():
+    venv = FlexCaptureVectorEnv(num_envs=2, max_episode_steps=4, randomize=False)
+    venv.reset(seed=0)
+    zero = np.zeros((2, 3), dtype=np.float32)
+    for _ in range(3):
+        venv.step(zero)
+    obs, rew, term, trunc, info = venv.step(zero)
+    assert trunc.all() and not term.any() and info["_is_success"].all()
+    obs, rew, term, trunc, info = venv.step(zero)  # NEXT_STEP: the reset step
+    assert np.all(rew == 0) and not (term.any() or trunc.any()) and np.all(info["t"] == 0.0)
+    first, _ = FlexCaptureVectorEnv(num_envs=2, randomize=False).reset(seed=0)
+    np.testing.assert_array_equal(obs, first)
+
+    venv = FlexCaptureVectorEnv(num_envs=2, max_episode_steps=2, autoreset_mode="SameStep", randomize=False)
+    venv.reset(seed=0)
+    venv.step(zero)
+    obs, rew, term, trunc, info = venv.step(zero)
+    assert trunc.all() and info["_final_obs"].all() and "final_info" in info
+    np.testing.assert_array_equal(obs, first)
+    assert not np.array_equal(info["final_obs"][0], first[0])
+    with pytest.raises(ValueError, match="shape"):
+        venv.step(np.zeros((3, 3)))
+    with pytest.raises(TypeError, match="valid ones"):
+        FlexCaptureVectorEnv(num_envs=2, colour="red")
+
+
+# ------------------------------------------------------------------------------ rendering
+def test_rendered_frame():
+    env = make(render_mode="rgb_array", randomize=False)
+    env.reset(seed=0)
+    for _ in range(100):
+        env.step(zeros(env))
+    frame = env.render()
+    assert frame.shape == (480, 640, 3) and frame.dtype == np.uint8
+    colours = {tuple(c) for c in frame.reshape(-1, 3)[::7]}
+    assert len(colours) > 20
+
+    def share(rgb, tol=12):
+        return np.mean(np.all(np.abs(frame.astype(int) - rgb) <= tol, axis=-1))
+
+    assert share((0xB8, 0xBC, 0xC6)) > 0.02  # the base
+    assert share((0xF4, 0xB2, 0x66)) > 0.005  # the target box
+    assert share((0x1F, 0x4E, 0x9C), tol=30) > 0.002  # the links
+    env.close()
+
+
+def test_human_mode_headless_does_not_crash():
+    env = make(render_mode="human", randomize=False)
+    env.reset(seed=0)
+    env.step(zeros(env))
+    assert env.render() is None
+    env.close()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy")
+def test_record_video(tmp_path):
+    env = gym.wrappers.RecordVideo(make(render_mode="rgb_array", randomize=False, max_episode_steps=20),
+                                   str(tmp_path / "videos"), episode_trigger=lambda k: True, disable_logger=True)
+    env.reset(seed=0)
+    for _ in range(20):
+        _, _, term, trunc, _ = env.step(np.zeros(3, dtype=np.float32))
+        if term or trunc:
+            break
+    env.close()
+    videos = list((tmp_path / "videos").glob("*.mp4"))
+    assert videos and videos[0].stat().st_size > 1000
+
+
+def test_plain_constructor():
+    env = FlexCaptureEnv(config="paper_2link", randomize=False)
+    obs, _ = env.reset(seed=0)
+    assert obs.shape == (29,) and env.action_space.shape == (2,)
+    assert env.metadata["render_fps"] == 500
+    obs, r, term, trunc, info = env.step(np.zeros(2))
+    assert info["phase"] == Phase.APPROACH.name
