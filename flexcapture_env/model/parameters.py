@@ -14,6 +14,7 @@ paper's six base coordinates reduce exactly to three):
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -54,11 +55,11 @@ class RobotParameters:
     def n_links(self) -> int:
         return int(self.length_m.shape[0])
 
-    @property
+    @functools.cached_property
     def n_dof(self) -> int:
         return N_BASE + self.n_links + NODE_DOF * int(self.n_elements.sum())
 
-    @property
+    @functools.cached_property
     def flex_offset(self) -> np.ndarray:
         """Index in q of the first flexible coordinate of each link."""
         counts = NODE_DOF * self.n_elements

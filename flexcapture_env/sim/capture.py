@@ -258,7 +258,8 @@ class CaptureWorld:
     def _check_escape(self) -> None:
         if self.grasped or self.done:
             return
-        joint1 = self.robot.point_on_link(self.q, 0, 0.0)
+        q = self.q  # joint 1 sits on the rigid base
+        joint1 = q[:2] + rotation(q[2]) @ self.robot.params.joint1_mount_m
         distance = float(np.hypot(*(self.target.handle_point() - joint1)))
         if distance > self.reach_m + self.capture_cfg.escape_margin_m:
             self.record.failure = (f"target escaped: handle {distance:.3f} m from joint 1, beyond the reach "
