@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from agents import baseline_cmd, simulate_cmd
+from agents import baseline_cmd, compare, evaluate, simulate_cmd, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -12,6 +12,9 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
     baseline_cmd.add_parser(sub)
     simulate_cmd.add_parser(sub)
+    train.add_parser(sub)
+    evaluate.add_parser(sub)
+    compare.add_parser(sub)
     return parser
 
 

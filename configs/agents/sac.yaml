@@ -1,0 +1,65 @@
+# SAC hyperparameters, RL Zoo style: top-level key = env id, values = SB3 SAC kwargs plus the
+# training script's keys (n_timesteps, policy, policy_kwargs, normalize, n_envs, env_kwargs,
+# residual, eval_freq, eval_episodes, checkpoint_freq) - see agents/hyperparams.py.
+#
+# Residual SAC on top of the computed-torque baseline (action_mode "residual", the env default):
+# the actor's output layer starts at zero (initial policy = the baseline) with a small exploration
+# std exp(log_std_init) of the residual's full scale (0.2 x torque limit), SB3's uniform-random
+# warm-up is kept short (learning_starts), and the critic trains alone for actor_burn_in_steps
+# gradient steps before the actor moves (Silver et al. 2018; Johannink et al. 2019).
+# The observations are already scaled to order one by the env (observation.SCALES), and rare
+# entries (contact force, grasp flag) would be blown up by running statistics: no VecNormalize.
+#
+# Reward: the env's default weights (flexcapture_env.envs.rewards). Over a zero-residual
+# three_link episode the impact_peak term sums to about -0.015 and base_attitude to about -5e-5
+# (against +10 for capture + success), so they barely shape the policy. To aim the residual at
+# impact force and base attitude, raise them through the env kwargs, e.g.
+#   env_kwargs:
+#     reward_weights: {impact_peak: 20.0, base_attitude: 200.0}
+# (or --env-kwargs "reward_weights:{impact_peak: 20.0, base_attitude: 200.0}"); evaluate and
+# compare then use the same weights for every controller (the run's env kwargs).
+
+FlexCapture-v0:
+  n_timesteps: !!float 1e5
+  policy: MlpPolicy
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  normalize: false
+  learning_rate: !!float 3e-4
+  buffer_size: 100000
+  batch_size: 256
+  learning_starts: 1000
+  gamma: 0.99
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto_0.01
+  residual:
+    zero_init_actor: true
+    log_std_init: -2.0
+    actor_burn_in_steps: 5000
+  eval_freq: 10000
+  eval_episodes: 10
+  checkpoint_freq: 10000
+
+# 2 ms control period: ~5x more steps per episode than FlexCapture-v0, so a longer horizon.
+FlexCapturePaper-v0:
+  n_timesteps: !!float 3e5
+  policy: MlpPolicy
+  policy_kwargs: "dict(net_arch=[256, 256])"
+  normalize: false
+  learning_rate: !!float 3e-4
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.998
+  tau: 0.005
+  train_freq: 1
+  gradient_steps: 1
+  ent_coef: auto_0.01
+  residual:
+    zero_init_actor: true
+    log_std_init: -2.0
+    actor_burn_in_steps: 10000
+  eval_freq: 25000
+  eval_episodes: 10
+  checkpoint_freq: 25000
