@@ -50,6 +50,7 @@ import numpy as np
 import scipy.linalg
 
 from flexcapture_env.model.robot import FlexibleSpaceRobot
+from flexcapture_env.model.validation import as_finite_vector
 
 #: Hand task rows of the end-effector Jacobian: x, y (position) or x, y, angle (wrench).
 POSITION_ROWS = 2
@@ -71,14 +72,7 @@ def block(M: np.ndarray, rows: slice | np.ndarray, cols: slice | np.ndarray) -> 
     return M[rows][:, cols]
 
 
-def as_vector(value, n: int, name: str) -> np.ndarray:
-    """``value`` as a finite float vector of shape (n,), else a ValueError naming ``name``."""
-    arr = np.asarray(value, dtype=float)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinity: {arr}")
-    return arr
+as_vector = as_finite_vector
 
 
 def as_wrench(f_ee) -> np.ndarray | None:

@@ -76,6 +76,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg
 
+from flexcapture_env.model.validation import as_finite_vector
+
 if TYPE_CHECKING:  # robot.py may delegate to this module; no import cycle at run time
     from flexcapture_env.model.robot import FlexibleSpaceRobot
 
@@ -89,13 +91,7 @@ class NotRedundantError(ValueError):
     """The arm has too few joints to move the hand without rotating the base."""
 
 
-def _vector(x, n: int, name: str) -> np.ndarray:
-    arr = np.asarray(x, dtype=float)
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        raise ValueError(f"{name} contains NaN or infinity")
-    return arr
+_vector = as_finite_vector
 
 
 def _n_flex(robot: FlexibleSpaceRobot) -> int:

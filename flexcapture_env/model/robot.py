@@ -19,6 +19,7 @@ import scipy.linalg
 from flexcapture_env.config import Config, RobotConfig
 from flexcapture_env.model import _kernel, equations
 from flexcapture_env.model.parameters import N_BASE, NODE_DOF, RobotParameters
+from flexcapture_env.model.validation import as_finite_vector
 
 _WANT_M, _WANT_C, _WANT_DTDQ, _WANT_MOMENTUM, _WANT_CORIOLIS = 1, 2, 4, 8, 16
 
@@ -124,12 +125,7 @@ class FlexibleSpaceRobot:
 
     # ------------------------------------------------------------- dynamics
     def _q(self, q: Iterable[float], name: str = "q") -> np.ndarray:
-        arr = np.ascontiguousarray(q, dtype=float)
-        if arr.shape != (self.n_dof,):
-            raise ValueError(f"{name} must have shape ({self.n_dof},), got {arr.shape}")
-        if not np.all(np.isfinite(arr)):
-            raise ValueError(f"{name} contains NaN or infinity")
-        return arr
+        return as_finite_vector(q, self.n_dof, name)
 
     def _check_link(self, link: int) -> int:
         if not 0 <= int(link) < self.n_links:
