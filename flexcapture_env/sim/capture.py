@@ -99,19 +99,22 @@ class CaptureWorld:
         return mom if self.grasped else mom + self.target.momentum()
 
     def hand_and_handle(self, state=None):
-        q, qd = (self.state if state is None else state)[:2]
-        pose, J, _ = self.robot.end_effector_state(q, qd)
-        v = J @ qd
+        """(hand pose, hand velocity J qd, handle point) for ``state`` (default: the current one)."""
+        pose, J, v = self._hand(self.state if state is None else state)
         return pose, v, self.target.handle_point()
 
-    def _contact(self, state) -> tuple[ContactState, np.ndarray, np.ndarray]:
+    def _hand(self, state):
         q, qd = state[0], state[1]
         pose, J, _ = self.robot.end_effector_state(q, qd)
-        v = J @ qd
+        return pose, J, J @ qd
+
+    def _contact(self, state) -> tuple[ContactState, np.ndarray, np.ndarray, np.ndarray]:
+        """(contact, hand pose, hand Jacobian, hand velocity) for ``state``."""
+        pose, J, v = self._hand(state)
         cs = evaluate_contact(self.contact_cfg, self.target.config.handle_radius_m, pose[:2], v[:2], v[2],
                               self.target.handle_point(), self.target.com, self.target.velocity[:2],
                               self.target.velocity[2])
-        return cs, pose, J
+        return cs, pose, J, v
 
     # ----------------------------------------------------------------- stepping
     def step(self, tau: np.ndarray, n_steps: int = 1) -> None:
@@ -119,17 +122,27 @@ class CaptureWorld:
         Q = np.zeros(self.robot.n_dof)
         Q[self.robot.joint_slice] = tau
         k = 0
-        while k < n_steps and not self.done:
+        while not self.done:
             if self.grasped:
-                self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
-                self.t += (n_steps - k) * self.dt
-                self._check_escape()
+                if k < n_steps:
+                    self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
+                    self.t += (n_steps - k) * self.dt
+                    self._check_escape()
                 return
-            cs, pose, J = self._contact(self.state)
-            self.last_contact = cs
+            # one contact evaluation per state: it serves the grasp check of the step just done
+            # and the stepping decision of the next
+            cs, pose, J, v = self._contact(self.state)
+            rel_speed = self._relative_speed(v)
+            if k > 0:
+                self._check_grasp(cs, pose, J, rel_speed)
+                self._check_escape()
+                if self.grasped or self.done:
+                    continue
+            if k == n_steps:
+                return
+            self.last_contact = cs  # the contact at the start of the step taken now
             remaining = (n_steps - k) * self.dt
             closing = max(cs.penetration_rate_m_s, 0.0)
-            rel_speed = self._relative_speed(pose, J)
             if cs.gap_m > 2.0 * rel_speed * remaining + CONTACT_MARGIN_M:
                 self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
                 self.target.advance(np.zeros(2), self.target.com, remaining)
@@ -145,12 +158,10 @@ class CaptureWorld:
                 self._contact_step(Q)
             self.t += self.dt
             k += 1
-            self._check_grasp()
-            self._check_escape()
 
-    def _relative_speed(self, pose, J) -> float:
-        v = J @ self.qd
-        return float(np.hypot(*(v[:2] - self.target.point_velocity(self.target.handle_point()))))
+    def _relative_speed(self, hand_velocity: np.ndarray) -> float:
+        """|hand velocity - handle velocity| [m/s]."""
+        return float(np.hypot(*(hand_velocity[:2] - self.target.point_velocity(self.target.handle_point()))))
 
     def _contact_step(self, Q: np.ndarray) -> None:
         n_sub = self.contact_cfg.substeps
@@ -158,7 +169,7 @@ class CaptureWorld:
         checked = False
         force_mean = np.zeros(2)
         for j in range(n_sub):
-            cs, pose, J = self._contact(self.state)
+            cs, pose, J, _ = self._contact(self.state)
             self.last_contact = cs
             F = cs.force_on_hand_N
             if cs.active and not checked:
@@ -212,17 +223,17 @@ class CaptureWorld:
             )
 
     # ----------------------------------------------------------------- grasp
-    def _check_grasp(self) -> None:
+    def _check_grasp(self, cs: ContactState, pose: np.ndarray, J: np.ndarray, rel_speed: float) -> None:
+        """The capture condition on the current state's contact evaluation."""
         if self.grasped or self.done or self.target.anchored:
             return
-        cs, pose, J = self._contact(self.state)
         if cs.gap_m > self.capture_cfg.envelope_m:
             self.in_envelope_since = None
             return
         if self.in_envelope_since is None:
             self.in_envelope_since = self.t
         closed = self.t - self.in_envelope_since >= self.capture_cfg.closing_time_s - 1e-12
-        if closed and self._relative_speed(pose, J) <= self.capture_cfg.max_relative_speed_m_s:
+        if closed and rel_speed <= self.capture_cfg.max_relative_speed_m_s:
             self.attach(pose, J)
 
     def attach(self, pose: np.ndarray, J: np.ndarray) -> None:
