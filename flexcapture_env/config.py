@@ -695,8 +695,9 @@ class ContactConfig(Section):
         "slip speed at which friction reaches tanh(1) of mu F_n", "m/s", "positive", default=1e-3)
     gripper_radius_m: float = param("radius of the gripper's contact surface at the hand point", "m",
                                     "positive", default=0.02)
-    substeps: int = param("physics substeps per step while in contact (the force is held per substep)",
-                          "", "positive", default=20)
+    substep_s: float = param("longest physics substep while in or near contact: a physics step there is split "
+                             "into ceil(dt / substep_s) equal substeps, the force held over each, so the contact "
+                             "is resolved alike at every physics step dt", "s", "positive", default=5e-5)
 
 
 @dataclasses.dataclass(frozen=True)

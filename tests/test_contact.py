@@ -35,7 +35,7 @@ def test_restitution_formula_matches_direct_integration(chi, v, n):
 
 
 # ------------------------------------------------------------------ an impact with a known answer
-def world_for_impact(name, anchored, speed, friction=0.0, stiffness=None, substeps=None):
+def world_for_impact(name, anchored, speed, friction=0.0, stiffness=None, substep_s=None):
     """Rigid-limit robot at rest (flex fixed), target moving at ``speed`` onto the hand along the
     hand-handle normal; or, anchored, the whole robot translating at ``speed`` onto the handle."""
     cfg = load_config(name)
@@ -43,7 +43,7 @@ def world_for_impact(name, anchored, speed, friction=0.0, stiffness=None, subste
     q0, qd0 = robot.zero_state()
     contact = dataclasses.replace(cfg.contact, friction_coefficient=friction,
                                   **({} if stiffness is None else {"stiffness_N_m_exp": stiffness}),
-                                  **({} if substeps is None else {"substeps": substeps}))
+                                  **({} if substep_s is None else {"substep_s": substep_s}))
     hand = robot.end_effector(q0)
     direction = np.array([np.cos(hand[2]), np.sin(hand[2])])  # handle straight ahead of the hand
     gap0 = 5e-4
@@ -185,8 +185,8 @@ def test_momentum_conserved_through_impact_on_reference_path():
 
 # ------------------------------------------------------------------ stiffness too large for the step
 def test_contact_too_stiff_for_the_substep_is_reported():
-    world, _ = world_for_impact("three_link", anchored=True, speed=0.04, stiffness=1e12, substeps=1)
-    with pytest.raises(ContactTooStiff, match=r"contact too stiff.*substeps >= \d+"):
+    world, _ = world_for_impact("three_link", anchored=True, speed=0.04, stiffness=1e12, substep_s=1e-3)
+    with pytest.raises(ContactTooStiff, match=r"contact too stiff.*substep_s <= \S+ s"):
         world.step(np.zeros(world.robot.n_joints), 100)
 
 

@@ -4,7 +4,8 @@ Each physics step of ``dt`` either
 
 * advances robot and target apart, when the gap is too wide to close within the rest of
   the call (the whole remainder then runs in one compiled ``Stepper.advance``), or
-* near or in contact, splits the step into ``contact.substeps`` substeps; in each the contact
+* near or in contact, splits the step into ceil(dt / ``contact.substep_s``) equal substeps (so
+  the contact is resolved alike whatever the physics step); in each the contact
   force (``model.contact``) is evaluated at the substep start and held: it enters the robot's
   eq. 2 as J_ee^T [F; (p* - p_e) x F] (the paper's F_h through the end-effector Jacobian) and
   acts as -F at the same point p* on the target. The pair is internal, so total momentum is
@@ -15,7 +16,10 @@ Each physics step of ``dt`` either
 The grasp closes when the handle has stayed within ``capture.envelope_m`` of the gripper for
 the jaws' ``capture.closing_time_s`` and the hand-handle relative speed is then below
 ``capture.max_relative_speed_m_s`` (the contact acts meanwhile: an impact that bounces the
-handle out of the envelope restarts the count, or loses the target): the target then
+handle out of the envelope restarts the count, or loses the target). The condition is checked
+at every contact substep and at every physics step boundary; the time the handle enters the
+envelope between two checks is interpolated linearly in the gap, so the grasp instant does not
+depend on the physics step beyond O(dt^2) away from contact. The target then
 becomes a payload of the hand at its current offset (``FlexibleSpaceRobot.with_payload``),
 and the velocities jump as in a perfectly inelastic attachment, q_dot+ = M+^-1 (M q_dot +
 J_t^T p_t), which conserves linear and angular momentum exactly. A contact force above
@@ -74,10 +78,12 @@ class CaptureWorld:
         self.state = self.stepper.start(q0, qd0)
         self.grasped = False
         self.in_envelope_since: float | None = None
+        self._last_gap: tuple[float, float] | None = None  # (t, gap) of the last grasp check
         self.grasp_relative_angle = 0.0
         self.record = CaptureRecord()
         self.last_contact: ContactState | None = None
-        self.contact_force = np.zeros(2)
+        self.contact_force = np.zeros(2)  # mean force on the hand over the last step() call [N]
+        self._impulse = np.zeros(2)
         self.reach_m = float(np.sum(robot.params.length_m))
 
     # ----------------------------------------------------------------- state
@@ -118,7 +124,15 @@ class CaptureWorld:
 
     # ----------------------------------------------------------------- stepping
     def step(self, tau: np.ndarray, n_steps: int = 1) -> None:
-        """Advance ``n_steps`` physics steps with the joint torques ``tau`` [N m] held."""
+        """Advance ``n_steps`` physics steps with the joint torques ``tau`` [N m] held.
+
+        ``contact_force`` is then the mean contact force on the hand over the call (the wrist
+        sensor's reading over the control period) [N]."""
+        self._impulse = np.zeros(2)
+        self._advance(tau, n_steps)
+        self.contact_force = self._impulse / (n_steps * self.dt)
+
+    def _advance(self, tau: np.ndarray, n_steps: int) -> None:
         Q = np.zeros(self.robot.n_dof)
         Q[self.robot.joint_slice] = tau
         k = 0
@@ -134,7 +148,7 @@ class CaptureWorld:
             cs, pose, J, v = self._contact(self.state)
             rel_speed = self._relative_speed(v)
             if k > 0:
-                self._check_grasp(cs, pose, J, rel_speed)
+                self._check_grasp(cs, pose, J, rel_speed, self.t)
                 self._check_escape()
                 if self.grasped or self.done:
                     continue
@@ -147,15 +161,13 @@ class CaptureWorld:
                 self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
                 self.target.advance(np.zeros(2), self.target.com, remaining)
                 self.t += remaining
-                self.contact_force = np.zeros(2)
                 self._check_escape()
                 return
             if cs.gap_m > 2.0 * max(closing, rel_speed) * self.dt + CONTACT_MARGIN_M:
                 self.state = self.stepper.advance(self.state, Q, self.t, self.dt, 1)
                 self.target.advance(np.zeros(2), self.target.com, self.dt)
-                self.contact_force = np.zeros(2)
             else:
-                self._contact_step(Q)
+                self._contact_step(Q, cs, pose, J)
             self.t += self.dt
             k += 1
 
@@ -163,13 +175,23 @@ class CaptureWorld:
         """|hand velocity - handle velocity| [m/s]."""
         return float(np.hypot(*(hand_velocity[:2] - self.target.point_velocity(self.target.handle_point()))))
 
-    def _contact_step(self, Q: np.ndarray) -> None:
-        n_sub = self.contact_cfg.substeps
+    @property
+    def n_contact_substeps(self) -> int:
+        """Substeps of one physics step near contact: ceil(dt / contact.substep_s)."""
+        return max(1, int(np.ceil(self.dt / self.contact_cfg.substep_s - 1e-9)))
+
+    def _contact_step(self, Q: np.ndarray, cs: ContactState, pose: np.ndarray, J: np.ndarray) -> None:
+        """One physics step in substeps; ``cs, pose, J``: the contact and hand at its start."""
+        n_sub = self.n_contact_substeps
         h = self.dt / n_sub
         checked = False
-        force_mean = np.zeros(2)
         for j in range(n_sub):
-            cs, pose, J, _ = self._contact(self.state)
+            if j > 0:
+                cs, pose, J, v = self._contact(self.state)
+                self._check_grasp(cs, pose, J, self._relative_speed(v), self.t + j * h)
+                if self.grasped:  # the rest of the step with the target held
+                    self.state = self.stepper.advance(self.state, Q, self.t + j * h, (n_sub - j) * h, 1)
+                    break
             self.last_contact = cs
             F = cs.force_on_hand_N
             if cs.active and not checked:
@@ -186,12 +208,11 @@ class CaptureWorld:
                 self.record.contact_force.append(F.copy())
                 self.record.impulse_Ns += magnitude * h
                 self.record.peak_contact_force_N = max(self.record.peak_contact_force_N, magnitude)
-            force_mean += F / n_sub
+            self._impulse += F * h
             if magnitude > self.capture_cfg.max_contact_force_N:
                 self.record.failure = (f"contact force {magnitude:.1f} N above the limit "
                                        f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + j * h:.4f} s")
                 break
-        self.contact_force = force_mean
 
     def effective_mass_kg(self, normal: np.ndarray, J: np.ndarray, point: np.ndarray) -> float:
         """Reduced mass of hand and target along ``normal`` at the contact point."""
@@ -214,29 +235,35 @@ class CaptureWorld:
         omega, damping_rate = contact_frequency_rad_s(self.contact_cfg, delta_max, abs(cs.penetration_rate_m_s), m_eff)
         worst = max(h * omega, h * damping_rate)
         if worst > CONTACT_STABILITY_LIMIT:
-            needed = int(np.ceil(self.dt * max(omega, damping_rate) / CONTACT_STABILITY_LIMIT))
+            needed = CONTACT_STABILITY_LIMIT / max(omega, damping_rate)
             raise ContactTooStiff(
                 f"t = {self.t:.4f} s: contact too stiff for the substep h = {h:.3g} s: linearised contact "
                 f"frequency {omega:.3g} rad/s (damping rate {damping_rate:.3g} 1/s) at the force limit with "
                 f"effective mass {m_eff:.3g} kg gives h*omega = {worst:.2f} > {CONTACT_STABILITY_LIMIT}; "
-                f"set contact.substeps >= {needed} or lower contact.stiffness_N_m_exp"
+                f"set contact.substep_s <= {needed:.3g} s or lower contact.stiffness_N_m_exp"
             )
 
     # ----------------------------------------------------------------- grasp
-    def _check_grasp(self, cs: ContactState, pose: np.ndarray, J: np.ndarray, rel_speed: float) -> None:
-        """The capture condition on the current state's contact evaluation."""
+    def _check_grasp(self, cs: ContactState, pose: np.ndarray, J: np.ndarray, rel_speed: float, t: float) -> None:
+        """The capture condition on the contact evaluation of the state at time ``t`` [s]."""
         if self.grasped or self.done or self.target.anchored:
             return
-        if cs.gap_m > self.capture_cfg.envelope_m:
+        envelope = self.capture_cfg.envelope_m
+        last, self._last_gap = self._last_gap, (t, cs.gap_m)
+        if cs.gap_m > envelope:
             self.in_envelope_since = None
             return
         if self.in_envelope_since is None:
-            self.in_envelope_since = self.t
-        closed = self.t - self.in_envelope_since >= self.capture_cfg.closing_time_s - 1e-12
+            # entered since the last check: interpolate the crossing of the envelope in the gap
+            self.in_envelope_since = t
+            if last is not None and last[1] > envelope and last[0] < t:
+                t_last, gap_last = last
+                self.in_envelope_since = t - (t - t_last) * (envelope - cs.gap_m) / (gap_last - cs.gap_m)
+        closed = t - self.in_envelope_since >= self.capture_cfg.closing_time_s - 1e-12
         if closed and rel_speed <= self.capture_cfg.max_relative_speed_m_s:
-            self.attach(pose, J)
+            self.attach(pose, J, t)
 
-    def attach(self, pose: np.ndarray, J: np.ndarray) -> None:
+    def attach(self, pose: np.ndarray, J: np.ndarray, t: float | None = None) -> None:
         """Close the grasp: the target becomes a payload; momentum-conserving velocity jump."""
         q, qd, _ = self.state
         cfg = self.target.config
@@ -255,8 +282,7 @@ class CaptureWorld:
         self.grasp_relative_angle = float(self.target.pose[2] - pose[2])
         self.grasp_offset = offset
         self.grasped = True
-        self.record.capture_time_s = self.t
-        self.contact_force = np.zeros(2)
+        self.record.capture_time_s = self.t if t is None else float(t)
 
     def target_pose(self) -> np.ndarray:
         """(x, y, theta) of the target; after the grasp, where the hand holds it."""
