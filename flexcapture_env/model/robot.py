@@ -11,6 +11,7 @@ instead (slow, for reading and cross-checking).
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Iterable, Sequence
 
 import numpy as np
@@ -268,8 +269,15 @@ class FlexibleSpaceRobot:
         J_dot = np.zeros((3, n))
         J[0], J[1] = ee[3 : 3 + n], ee[3 + n : 3 + 2 * n]
         J_dot[0], J_dot[1] = ee[3 + 2 * n : 3 + 3 * n], ee[3 + 3 * n : 3 + 4 * n]
-        J[2] = equations._angle_row(self.params, self.n_links - 1)
+        J[2] = self._hand_angle_row
         return ee[:3].copy(), J, J_dot
+
+    @functools.cached_property
+    def _hand_angle_row(self) -> np.ndarray:
+        """d(hand angle)/dq: constant (base attitude, joints, tip slopes)."""
+        row = equations._angle_row(self.params, self.n_links - 1)
+        row.flags.writeable = False
+        return row
 
     def point_on_link(self, q, link: int, s: float) -> np.ndarray:
         """(x, y) [m] of the material point at arc length s in [0, L_link] on the deformed link."""
