@@ -198,3 +198,26 @@ def test_shipped_contact_parameters_do_not_diverge(name):
     world.capture_cfg = dataclasses.replace(world.capture_cfg, max_contact_force_N=1000.0)
     world.step(np.zeros(world.robot.n_joints), 100)
     assert np.all(np.isfinite(world.q)) and world.record.peak_contact_force_N > 0
+
+
+# ------------------------------------------------------------------ compiled substeps = Python loop
+@pytest.mark.parametrize("name, dt", [("three_link", 0.005), ("paper_2link", 0.001)])
+def test_compiled_contact_substeps_equal_the_python_loop(name, dt):
+    """The whole baseline mission (approach, impact, grasp, stabilisation) with the compiled
+    contact substeps and with the Python loop: the same states, contact history and grasp, to
+    rounding (the two differ only in the order of floating-point sums)."""
+    from flexcapture_env.mission import CaptureMission
+
+    cfg = load_config(name, overrides={"simulation": {"dt_s": dt}})
+    results = []
+    for compiled in (True, False):
+        mission = CaptureMission(cfg)
+        mission.world.compiled_contact = compiled
+        results.append(mission.run())
+    fast, slow = results
+    assert fast.success and slow.success
+    assert len(fast.contact_t) == len(slow.contact_t) > 10
+    np.testing.assert_allclose(fast.contact_force, slow.contact_force, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(fast.history["q"], slow.history["q"], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.history["tau"], slow.history["tau"], rtol=0, atol=1e-9)
+    assert fast.metrics["capture_time_s"] == slow.metrics["capture_time_s"]

@@ -36,7 +36,8 @@ from flexcapture_env.model.contact import ContactState, contact_frequency_rad_s,
 from flexcapture_env.model.equations import E, rotation
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody
-from flexcapture_env.sim.stepper import Stepper
+from flexcapture_env.sim import _contact_kernel
+from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL, Stepper
 #: largest h_sub * omega_contact (and h_sub * c/m) the held contact force resolves: at 0.3 the
 #: contact period spans > 20 substeps, and the explicit hold stays far from instability (2).
 CONTACT_STABILITY_LIMIT = 0.3
@@ -85,6 +86,15 @@ class CaptureWorld:
         self.contact_force = np.zeros(2)  # mean force on the hand over the last step() call [N]
         self._impulse = np.zeros(2)
         self.reach_m = float(np.sum(robot.params.length_m))
+        #: the compiled contact substeps (``_contact_kernel``) run for the numba backend
+        self.compiled_contact = robot.backend == "numba"
+        self._contact_par = np.array([contact.stiffness_N_m_exp, contact.exponent, contact.damping_s_m,
+                                      contact.friction_coefficient, contact.friction_regularisation_m_s,
+                                      contact.gripper_radius_m, target.config.handle_radius_m])
+        self._target_par = np.array([target.config.mass_kg, target.config.inertia_kgm2, float(target.anchored),
+                                     *np.asarray(target.config.handle_offset_m, dtype=float)])
+        self._capture_par = np.array([capture.envelope_m, capture.closing_time_s, capture.max_relative_speed_m_s,
+                                      capture.max_contact_force_N])
 
     # ----------------------------------------------------------------- state
     @property
@@ -181,17 +191,27 @@ class CaptureWorld:
         return max(1, int(np.ceil(self.dt / self.contact_cfg.substep_s - 1e-9)))
 
     def _contact_step(self, Q: np.ndarray, cs: ContactState, pose: np.ndarray, J: np.ndarray) -> None:
-        """One physics step in substeps; ``cs, pose, J``: the contact and hand at its start."""
+        """One physics step in substeps; ``cs, pose, J``: the contact and hand at its start.
+        Compiled (``_contact_kernel``) for the numba backend, else the Python loop."""
+        if self.compiled_contact:
+            self._contact_step_compiled(Q)
+        else:
+            self._contact_substeps_python(Q, 0, 1, False, cs, pose, J)
+
+    def _contact_substeps_python(self, Q: np.ndarray, j0: int, check_from: int, checked: bool,
+                                 cs: ContactState | None = None, pose=None, J=None) -> None:
+        """Substeps j0 .. n_sub - 1 of the step; the capture condition from substep ``check_from``
+        on; ``cs, pose, J``: the contact and hand at substep j0 (evaluated when None)."""
         n_sub = self.n_contact_substeps
         h = self.dt / n_sub
-        checked = False
-        for j in range(n_sub):
-            if j > 0:
+        for j in range(j0, n_sub):
+            if j > j0 or cs is None:
                 cs, pose, J, v = self._contact(self.state)
-                self._check_grasp(cs, pose, J, self._relative_speed(v), self.t + j * h)
-                if self.grasped:  # the rest of the step with the target held
-                    self.state = self.stepper.advance(self.state, Q, self.t + j * h, (n_sub - j) * h, 1)
-                    break
+                if j >= check_from:
+                    self._check_grasp(cs, pose, J, self._relative_speed(v), self.t + j * h)
+                    if self.grasped:  # the rest of the step with the target held
+                        self.state = self.stepper.advance(self.state, Q, self.t + j * h, (n_sub - j) * h, 1)
+                        break
             self.last_contact = cs
             F = cs.force_on_hand_N
             if cs.active and not checked:
@@ -202,17 +222,67 @@ class CaptureWorld:
             Qc = Q + J[:2].T @ F + J[2] * moment
             self.state = self.stepper.advance(self.state, Qc, self.t + j * h, h, 1)
             self.target.advance(-F, cs.point, h)
-            magnitude = float(np.hypot(*F))
-            if magnitude > 0:
-                self.record.contact_t.append(self.t + j * h)
-                self.record.contact_force.append(F.copy())
-                self.record.impulse_Ns += magnitude * h
-                self.record.peak_contact_force_N = max(self.record.peak_contact_force_N, magnitude)
-            self._impulse += F * h
-            if magnitude > self.capture_cfg.max_contact_force_N:
-                self.record.failure = (f"contact force {magnitude:.1f} N above the limit "
-                                       f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + j * h:.4f} s")
+            self._record_forces(F[None, :], j, h)
+            if self.done:
                 break
+
+    def _record_forces(self, forces: np.ndarray, j0: int, h: float) -> None:
+        """Book the forces on the hand of substeps j0, j0 + 1, ... (rows of ``forces``, held h each)."""
+        magnitudes = np.hypot(forces[:, 0], forces[:, 1])
+        for k in np.flatnonzero(magnitudes > 0):
+            self.record.contact_t.append(self.t + (j0 + k) * h)
+            self.record.contact_force.append(forces[k].copy())
+            self.record.impulse_Ns += magnitudes[k] * h
+        if len(magnitudes):
+            self.record.peak_contact_force_N = max(self.record.peak_contact_force_N, float(magnitudes.max()))
+        self._impulse += forces.sum(axis=0) * h
+        over = np.flatnonzero(magnitudes > self.capture_cfg.max_contact_force_N)
+        if len(over):
+            k = int(over[0])
+            self.record.failure = (f"contact force {magnitudes[k]:.1f} N above the limit "
+                                   f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + (j0 + k) * h:.4f} s")
+
+    def _contact_step_compiled(self, Q: np.ndarray) -> None:
+        """``_contact_substeps_python`` in one compiled call per hand-over (``_contact_kernel``)."""
+        ck = _contact_kernel
+        n_sub = self.n_contact_substeps
+        h = self.dt / n_sub
+        robot, target = self.robot, self.target
+        q, qd, p = (np.array(a, dtype=float) for a in self.state)
+        t_pose, t_vel = target.pose.astype(float), target.velocity.astype(float)
+        last = self._last_gap
+        timer = np.array([np.nan if self.in_envelope_since is None else self.in_envelope_since,
+                          np.nan if last is None else last[0], np.nan if last is None else last[1]])
+        forces = np.zeros((n_sub, 2))
+        out = np.zeros(ck.N_CONTACT_OUT)
+        j0, check_from, checked = 0, 1, False
+        while True:
+            status, j = ck.contact_substeps(
+                robot.fpar, robot.ipar, robot.damping, self.stepper.free, robot._hand_angle_row, q, qd, p, Q, h,
+                n_sub, j0, check_from, checked, self.t, self._contact_par, self._target_par, self._capture_par,
+                t_pose, t_vel, timer, forces, out, NEWTON_TOL, NEWTON_MAX_ITER, self.stepper.work)
+            self.state = (q.copy(), qd.copy(), p.copy())
+            target.pose, target.velocity = t_pose.copy(), t_vel.copy()
+            self.in_envelope_since = None if np.isnan(timer[0]) else float(timer[0])
+            self._last_gap = None if np.isnan(timer[1]) else (float(timer[1]), float(timer[2]))
+            self.last_contact = ContactState(float(out[0]), out[1:3].copy(), out[3:5].copy(), out[5:7].copy(),
+                                             float(out[7]), float(out[8]), float(out[9]))
+            stepped_to = j + 1 if status == ck.FORCE_LIMIT else j
+            self._record_forces(forces[j0:stepped_to], j0, h)
+            if status in (ck.DONE, ck.FORCE_LIMIT):
+                return
+            cs, pose, J, _ = self._contact(self.state)
+            if status == ck.GRASP:
+                self.attach(pose, J, self.t + j * h)
+                self.state = self.stepper.advance(self.state, Q, self.t + j * h, (n_sub - j) * h, 1)
+                return
+            if status == ck.STIFFNESS:
+                self._check_stiffness(cs, J, h)
+                j0, check_from, checked = j, j + 1, True
+                continue
+            # NEWTON_FAILED: substep j again in Python, with the step retries
+            self._contact_substeps_python(Q, j, j + 1, checked or cs.active, cs, pose, J)
+            return
 
     def effective_mass_kg(self, normal: np.ndarray, J: np.ndarray, point: np.ndarray) -> float:
         """Reduced mass of hand and target along ``normal`` at the contact point."""
