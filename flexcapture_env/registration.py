@@ -4,8 +4,17 @@ Gymnasium 1.x has no plugin entry points: ``flexcapture_env/__init__.py`` calls
 :func:`register_envs`, so ``gym.make("flexcapture_env:FlexCapture-v0")`` works in a fresh
 interpreter (the ``module:`` prefix imports the package first).
 
-* ``FlexCapture-v0``: config ``three_link`` (10 ms control period);
-* ``FlexCapturePaper-v0``: config ``paper_2link`` (2 ms control period).
+* ``FlexCapture-v0``: config ``three_link`` (10 ms control period), physics step 5 ms instead
+  of the config's 1 ms reference: the AVF integrator is energy-stable at any step and the
+  contact is substepped by ``contact.substep_s`` whatever the step, so only the free flight
+  sees the step. Zero-residual baseline over 10 randomised seeds, 5 ms against 1 ms
+  (``python benchmarks/bench_env.py --physics-step``): peak impact force within 0.01 %, max base
+  attitude deviation 1.0 %, base drift 0.4 %, control effort 0.7 %, capture time 0.1 %; the
+  strain energy left after the capture (~3e-8 J) 11 %. At 10 ms the attitude is 6 % off, so 5 ms.
+* ``FlexCapturePaper-v0``: config ``paper_2link`` (2 ms control period), the config's 1 ms step
+  (its undamped 23 Hz link mode under the printed base inertia reacts to the step: at 2 ms one
+  of 10 randomised seeds that fails at 1 ms captures, and the base attitude and the control
+  effort differ by up to 18 % and 98 %).
 
 ``max_episode_steps`` is the longest mission of the default options: the planned approach to the
 farthest handle of the default randomisation box, plus the capture timeout and the
@@ -21,6 +30,8 @@ ENTRY_POINT = "flexcapture_env.envs.capture_env:FlexCaptureEnv"
 VECTOR_ENTRY_POINT = "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
 #: id -> config name
 ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2link"}
+#: id -> registered kwargs besides the config (module docstring)
+ENV_KWARGS = {"FlexCapture-v0": {"physics_dt_s": 0.005}, "FlexCapturePaper-v0": {}}
 
 
 def register_envs() -> None:
@@ -34,6 +45,6 @@ def register_envs() -> None:
             id=env_id,
             entry_point=ENTRY_POINT,
             vector_entry_point=VECTOR_ENTRY_POINT,
-            max_episode_steps=max_episode_steps_for(config=config),
-            kwargs={"config": config},
+            max_episode_steps=max_episode_steps_for(config=config, **ENV_KWARGS[env_id]),
+            kwargs={"config": config, **ENV_KWARGS[env_id]},
         )

@@ -18,7 +18,7 @@ from flexcapture_env.envs.observation import ObservationLayout
 from flexcapture_env.envs.rewards import DEFAULT_WEIGHTS, TERMS
 from flexcapture_env.mission import CaptureMission, Phase
 from flexcapture_env.model.target import TargetBody
-from flexcapture_env.registration import ENV_CONFIGS, register_envs
+from flexcapture_env.registration import ENV_CONFIGS, ENV_KWARGS, register_envs
 
 register_envs()
 
@@ -42,8 +42,9 @@ def test_registration_specs():
         spec = gym.spec(env_id)
         assert spec.entry_point == "flexcapture_env.envs.capture_env:FlexCaptureEnv"
         assert spec.vector_entry_point == "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
-        assert spec.kwargs == {"config": config}
-        assert spec.max_episode_steps == max_episode_steps_for(config=config)
+        assert spec.kwargs == {"config": config, **ENV_KWARGS[env_id]}
+        assert spec.max_episode_steps == max_episode_steps_for(**spec.kwargs)
+    assert gym.make("FlexCapture-v0").unwrapped.config.simulation.dt_s == 0.005
     register_envs()  # idempotent
 
 
@@ -143,6 +144,9 @@ def test_zero_residual_equals_the_baseline_mission():
     u = env.unwrapped
     p = u.episode_parameters
     nominal = load_config("three_link")
+    # the registered physics step
+    nominal = dataclasses.replace(nominal, simulation=dataclasses.replace(nominal.simulation, dt_s=u.config.simulation.dt_s))
+    assert nominal.simulation.dt_s == 0.005
     # the same episode, built independently from the public API
     target_cfg = dataclasses.replace(nominal.target, mass_kg=nominal.target.mass_kg * p.target_mass_scale,
                                      inertia_kgm2=nominal.target.inertia_kgm2 * p.target_mass_scale)
@@ -353,7 +357,7 @@ def test_make_vec_matches_single_envs():
     np.testing.assert_allclose(sum(info["reward_terms"][k] for k in TERMS), rew, atol=1e-12)
     venv.close()
     # robots sharded over worker processes: the same numbers
-    venv = FlexCaptureVectorEnv(num_envs=n, num_workers=2)
+    venv = FlexCaptureVectorEnv(num_envs=n, num_workers=2, **ENV_KWARGS["FlexCapture-v0"])
     obs, _ = venv.reset(seed=20)
     wo, wr = [obs], []
     for a in actions[:20]:

@@ -158,11 +158,11 @@ class EnvOptions:
                              f"{type(spec).__name__}")
         if cfg.control is None or cfg.target is None:
             raise ValueError(f"{cfg.source}: the env needs a config with 'control' and 'target' sections")
-        if self.physics_dt_s is not None:
-            cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=float(self.physics_dt_s)))
         if self.control_frequency_hz is not None:
             cfg = dataclasses.replace(cfg, mission=dataclasses.replace(
                 cfg.mission, control_period_s=1.0 / float(self.control_frequency_hz)))
+        if self.physics_dt_s is not None:
+            cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=float(self.physics_dt_s)))
         dt, period = cfg.simulation.dt_s, cfg.mission.control_period_s
         n_sub = int(round(period / dt))
         if n_sub < 1 or abs(n_sub * dt - period) > 1e-9:
@@ -504,7 +504,10 @@ class FlexCaptureEnv(gym.Env):
     ## Arguments (all ``gym.make`` kwargs)
     * ``config``: shipped config name, YAML path, dict or ``Config`` (default ``"three_link"``);
     * ``control_frequency_hz``, ``physics_dt_s``: override ``mission.control_period_s`` (as
-      1 / f) and ``simulation.dt_s``; the period must be a multiple of the step;
+      1 / f) and ``simulation.dt_s`` (None: the config's); the period must be a multiple of
+      the step. ``FlexCapture-v0`` is registered with ``physics_dt_s=0.005`` (two physics steps
+      per control period; ``flexcapture_env.registration`` gives its accuracy against the
+      config's 1 ms), ``FlexCapturePaper-v0`` with the config's 1 ms;
     * ``action_mode``, ``residual_scale``: above; ``reward_weights``: dict of term -> weight;
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
