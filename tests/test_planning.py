@@ -123,6 +123,21 @@ def test_joint_spline_hits_knots_and_is_c2():
         JointSpline(np.array([0.0, 0.5]), values[:2], T)
 
 
+def test_scalar_evaluation_equals_the_array_path():
+    """The per-control-step path (one float time: math and the spline's cubic by hand) equals
+    the numpy / scipy path at every time, knots and both ends included, to 1e-15."""
+    rng = np.random.default_rng(4)
+    s_k = np.linspace(0, 1, 6)
+    T = 1.7
+    joint = JointSpline(s_k, np.cumsum(rng.normal(0, 0.1, (6, 3)), axis=0), T)
+    hand = CartesianTrigSpline(np.array([0.1, 0.2]), np.array([0.5, -0.3]), 0.2, T)
+    times = np.concatenate([np.linspace(-0.3, T + 0.3, 301), T * cycloidal_inverse(s_k)])
+    for t in times:
+        for spline in (joint, hand):
+            for fast, reference in zip(spline.evaluate(float(t)), spline.evaluate(np.array(t))):
+                np.testing.assert_allclose(fast, reference, rtol=0, atol=1e-15 * max(1.0, np.abs(reference).max()))
+
+
 # ============================================================================================
 # free-floating inverse kinematics at the knots
 # ============================================================================================

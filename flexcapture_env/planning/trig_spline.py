@@ -40,6 +40,8 @@ Outside [0, T] every curve holds its end value at rest.
 """
 from __future__ import annotations
 
+import bisect
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,6 +59,16 @@ def cycloidal(tau):
     ds = np.where(inside, 1.0 - np.cos(TWO_PI * tc), 0.0)
     dds = np.where(inside, TWO_PI * np.sin(TWO_PI * tc), 0.0)
     return s, ds, dds
+
+
+def cycloidal_scalar(tau: float) -> tuple[float, float, float]:
+    """:func:`cycloidal` for one float (the per-control-step path: math instead of numpy)."""
+    tc = min(max(tau, 0.0), 1.0)
+    angle = TWO_PI * tc
+    s = tc - math.sin(angle) / TWO_PI
+    if 0.0 < tau < 1.0:
+        return s, 1.0 - math.cos(angle), TWO_PI * math.sin(angle)
+    return s, 0.0, 0.0
 
 
 def cycloidal_inverse(s, tol: float = 1e-15) -> np.ndarray:
@@ -129,6 +141,11 @@ class CartesianTrigSpline:
 
     def evaluate(self, t):
         """(p [m], v [m/s], a [m/s^2]) at time(s) t, each of shape t.shape + (2,)."""
+        if isinstance(t, (float, int)):  # one time: the scalar path
+            T = self.duration_s
+            s, ds, dds = cycloidal_scalar(t / T)
+            d = self.displacement
+            return self.start_xy + s * d, (ds / T) * d, (dds / T**2) * d
         s, sd, sdd = self.path_parameter(t)
         d = self.displacement
         return self.start_xy + s[..., None] * d, sd[..., None] * d, sdd[..., None] * d
@@ -196,6 +213,17 @@ class JointSpline:
         Each has shape t.shape + (n_joints,).
         """
         T = self.duration_s
+        if isinstance(t, (float, int)):  # one time: the scalar path, the spline's cubic by hand
+            s, ds, dds = cycloidal_scalar(t / T)
+            sd, sdd = ds / T, dds / T**2
+            x, c = self._spline.x, self._spline.c  # c: (4, K - 1, n_joints), descending powers
+            i = min(max(bisect.bisect_right(x, s) - 1, 0), len(x) - 2)
+            u = s - x[i]
+            c0, c1, c2, c3 = c[0, i], c[1, i], c[2, i], c[3, i]
+            th = ((c0 * u + c1) * u + c2) * u + c3
+            d1 = (3.0 * c0 * u + 2.0 * c1) * u + c2
+            d2 = 6.0 * c0 * u + 2.0 * c1
+            return th, d1 * sd, d2 * (sd * sd) + d1 * sdd
         s, ds, dds = cycloidal(np.asarray(t, dtype=float) / T)
         sd, sdd = ds / T, dds / T**2
         th, d1, d2 = self.of_path(s), self.of_path(s, 1), self.of_path(s, 2)
