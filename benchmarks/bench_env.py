@@ -19,7 +19,11 @@ codes, the mean of each reward term per episode, the mean metrics and the wall t
 ``0 .. episodes-1``; episodes are split over ``--workers`` processes (results do not depend on
 the split).
 
-Run: ``python benchmarks/bench_env.py`` / ``python benchmarks/bench_env.py --success-rate``.
+``--physics-step``: the zero-residual baseline's metrics at physics steps of 1, 2, 5 and 10 ms
+(``physics_dt_s``) over ``--episodes`` (10) randomised seeds, as the largest relative
+difference to 1 ms per metric - the measurement behind the registered step of each id.
+
+Run: ``python benchmarks/bench_env.py`` / ``... --success-rate`` / ``... --physics-step``.
 """
 from __future__ import annotations
 
@@ -206,15 +210,58 @@ def success_rate(episodes: int, workers: int) -> None:
             f"{k} {np.nanmean([r['metrics'][k] for r in results]):.4g}" for k in metric_names))
 
 
+# ------------------------------------------------------------------------------ physics step
+STEP_METRICS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad", "base_position_drift_m",
+                "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s")
+
+
+def _step_study_episode(args: tuple[str, float, int]) -> list[float]:
+    env_id, dt, seed = args
+    register_envs()
+    env = gym.make(f"flexcapture_env:{env_id}", physics_dt_s=dt)
+    env.reset(seed=seed)
+    zero = np.zeros(env.action_space.shape, dtype=np.float32)
+    while True:
+        _, _, term, trunc, info = env.step(zero)
+        if term or trunc:
+            break
+    env.close()
+    return [float(info[k]) for k in STEP_METRICS]
+
+
+def physics_step(episodes: int, workers: int) -> None:
+    """Zero-residual metrics at physics steps 1, 2, 5, 10 ms against 1 ms, seeds 0..episodes-1."""
+    for env_id, steps in ((ENV_ID, (0.001, 0.002, 0.005, 0.01)), ("FlexCapturePaper-v0", (0.001, 0.002))):
+        print(f"\n{env_id}: zero residual, {episodes} randomised seeds; max relative difference to 1 ms "
+              f"over the seeds, per metric")
+        results = {}
+        for dt in steps:
+            jobs = [(env_id, dt, s) for s in range(episodes)]
+            start = time.perf_counter()
+            with ProcessPoolExecutor(workers) as pool:
+                results[dt] = np.array(list(pool.map(_step_study_episode, jobs, chunksize=1)))
+            print(f"  physics step {1e3 * dt:4.0f} ms: success {int(results[dt][:, 0].sum())}/{episodes}, "
+                  f"wall {time.perf_counter() - start:.1f} s")
+        ref = results[steps[0]]
+        print("  " + " " * 10 + "".join(f"{k[:18]:>20s}" for k in STEP_METRICS[1:]))
+        for dt in steps[1:]:
+            rel = np.abs(results[dt][:, 1:] - ref[:, 1:]) / np.maximum(np.abs(ref[:, 1:]), 1e-300)
+            print(f"  {1e3 * dt:5.0f} ms " + "".join(f"{100 * v:19.3f}%" for v in np.nanmax(rel, axis=0)))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--success-rate", action="store_true", help="run the success-rate study instead")
-    parser.add_argument("--episodes", type=int, default=100)
+    parser.add_argument("--physics-step", action="store_true",
+                        help="compare the zero-residual metrics at physics steps 1-10 ms instead")
+    parser.add_argument("--episodes", type=int, default=None, help="100 (success rate) / 10 (physics step)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="shorter throughput runs")
     args = parser.parse_args()
     if args.success_rate:
-        success_rate(args.episodes, args.workers)
+        success_rate(args.episodes or 100, args.workers)
+    elif args.physics_step:
+        physics_step(args.episodes or 10, args.workers)
     else:
         throughput(args.quick)
 

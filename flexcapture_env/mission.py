@@ -216,7 +216,7 @@ class CaptureMission:
         h.tau_baseline.append(np.array(tau_baseline, dtype=float))
         h.phase.append(int(self.phase))
         h.contact_force.append(w.contact_force.copy())
-        h.hand.append(w.robot.end_effector(w.q)[:2])
+        h.hand.append(w.hand_state()[0][:2].copy())
         h.hand_reference.append(self.plan.cartesian_reference(min(w.t, self.plan.duration_s))[0])
         h.target_pose.append(w.target_pose())
         h.strain_energy.append(w.robot.strain_energy(w.q))

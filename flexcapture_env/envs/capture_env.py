@@ -263,16 +263,15 @@ class CaptureTask:
         self.d_prev = self.d0
 
     def _hand_state(self) -> None:
-        w = self.mission.world
-        pose, J, _ = w.robot.end_effector_state(w.q, w.qd)
+        pose, _, velocity = self.mission.world.hand_state()
         self.hand = pose[:2]
-        self.hand_velocity = J[:2] @ w.qd
+        self.hand_velocity = velocity[:2]
 
     # ---------------------------------------------------------------- actions
     def torque(self, action: np.ndarray) -> np.ndarray:
-        a = np.clip(action, -1.0, 1.0)
+        a = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip's ufuncs, without its overhead
         if self.options.action_mode == "residual":
-            return np.clip(self.tau_baseline + self.residual_gain * a, -self.limit, self.limit)
+            return np.minimum(np.maximum(self.tau_baseline + self.residual_gain * a, -self.limit), self.limit)
         return self.limit * a
 
     def check_action(self, action) -> np.ndarray:
@@ -344,7 +343,8 @@ class CaptureTask:
             row[COL["step_force_N"]] = 0.0
         row[COL["strain_energy_J"]] = m.history.strain_energy[-1] if self.failure != "diverged" else \
             _safe_strain(w)
-        a = np.clip(action, -1.0, 1.0) if self.options.action_mode == "residual" else self.tau_applied / self.limit
+        a = np.minimum(np.maximum(action, -1.0), 1.0) if self.options.action_mode == "residual" \
+            else self.tau_applied / self.limit
         row[COL["effort"]] = float(np.mean(a * a))
         row[COL["captured"]] = float(grasped and not self.was_grasped)
         self.was_grasped = grasped

@@ -138,5 +138,9 @@ class ObservationLayout:
 
 
 def finish(obs: np.ndarray) -> np.ndarray:
-    """float32 observation(s): NaN -> 0, clipped to +-OBS_BOUND."""
-    return np.clip(np.nan_to_num(obs, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+    """float32 observation(s): NaN -> 0, clipped to +-OBS_BOUND (infinities to the bound).
+
+    The ufuncs ``np.clip`` wraps, without its per-call overhead (this runs every env step)."""
+    out = np.minimum(np.maximum(obs, -OBS_BOUND), OBS_BOUND)  # NaN stays NaN
+    out[np.isnan(out)] = 0.0
+    return out.astype(np.float32)

@@ -129,7 +129,8 @@ class RewardFunction:
         c = COL
         base_rate = np.sqrt((x[:, c["base_speed"]] / SCALES["base_velocity"]) ** 2
                             + (x[:, c["base_rate"]] / SCALES["base_rate"]) ** 2)
-        over = np.clip((x[:, c["step_force_N"]] - self.f_threshold) / (self.f_max - self.f_threshold), 0.0, 1.0)
+        over = np.minimum(np.maximum((x[:, c["step_force_N"]] - self.f_threshold) / (self.f_max - self.f_threshold),
+                                     0.0), 1.0)
         return {
             "progress": w["progress"] * x[:, c["progress"]],
             "base_attitude": -w["base_attitude"] * dt * _sat(x[:, c["base_attitude_dev"]] / SCALES["base_attitude"]),

@@ -77,6 +77,7 @@ class CaptureWorld:
         self.free = free
         self.stepper = Stepper(robot, free)
         self.state = self.stepper.start(q0, qd0)
+        self._hand_cache: tuple = (None, None, None)  # (state, robot, hand state) of _hand
         self.grasped = False
         self.in_envelope_since: float | None = None
         self._last_gap: tuple[float, float] | None = None  # (t, gap) of the last grasp check
@@ -120,9 +121,19 @@ class CaptureWorld:
         return pose, v, self.target.handle_point()
 
     def _hand(self, state):
+        if state is self.state and self._hand_cache[0] is state and self._hand_cache[1] is self.robot:
+            return self._hand_cache[2]
         q, qd = state[0], state[1]
         pose, J, _ = self.robot.end_effector_state(q, qd)
-        return pose, J, J @ qd
+        out = (pose, J, J @ qd)
+        if state is self.state:
+            self._hand_cache = (state, self.robot, out)
+        return out
+
+    def hand_state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(hand pose (x, y, angle), hand Jacobian (3, n_dof), hand velocity J qd) of the current
+        state, evaluated once per state (read-only: do not modify)."""
+        return self._hand(self.state)
 
     def _contact(self, state) -> tuple[ContactState, np.ndarray, np.ndarray, np.ndarray]:
         """(contact, hand pose, hand Jacobian, hand velocity) for ``state``."""
