@@ -26,19 +26,26 @@ def gain_vector(value, n: int, name: str, *, allow_zero: bool = False) -> np.nda
     return arr
 
 
-def evaluate_reference(reference: Reference, t: float, n: int, what: str):
-    """(pos, vel, acc) of ``reference(t)``, each checked to shape (n,)."""
+#: What a reference returns, in order (names for the error messages).
+REFERENCE_LABELS = ("position", "velocity", "acceleration")
+
+
+def evaluate_reference(reference: Reference, t: float, n: int,
+                       what: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(pos, vel, acc) of ``reference(t)``, each checked to a float vector of shape (n,);
+    ValueError naming ``what`` otherwise."""
     values = reference(t)
-    if len(values) != 3:
+    if len(values) != len(REFERENCE_LABELS):
         raise ValueError(f"{what} reference must return (position, velocity, acceleration), "
                          f"got {len(values)} values")
-    out = []
-    for label, value in zip(("position", "velocity", "acceleration"), values):
-        arr = np.asarray(value, dtype=float)
-        if arr.shape != (n,):
-            raise ValueError(f"{what} reference {label} must have shape ({n},), got {arr.shape}")
-        out.append(arr)
-    return tuple(out)
+    pos, vel, acc = (np.asarray(value, dtype=float) for value in values)
+    shape = (n,)
+    if pos.shape != shape or vel.shape != shape or acc.shape != shape:
+        for label, arr in zip(REFERENCE_LABELS, (pos, vel, acc)):
+            if arr.shape != shape:
+                raise ValueError(f"{what} reference {label} must have shape ({n},), "
+                                 f"got {arr.shape}")
+    return pos, vel, acc
 
 
 def constant_reference(value) -> Reference:
@@ -65,9 +72,12 @@ class TorqueLimit:
         self.saturated = False
 
     def __call__(self, tau: np.ndarray) -> np.ndarray:
-        if self.limit_Nm is None:
+        """tau clipped to [-limit_Nm, limit_Nm] [N m] (the ufuncs of ``np.clip`` without its
+        Python wrapper: the same values, NaN propagated)."""
+        limit = self.limit_Nm
+        if limit is None:
             self.saturated = False
             return tau
-        clipped = np.clip(tau, -self.limit_Nm, self.limit_Nm)
-        self.saturated = bool(np.any(clipped != tau))
+        clipped = np.minimum(np.maximum(tau, -limit), limit)
+        self.saturated = bool((clipped != tau).any())
         return clipped

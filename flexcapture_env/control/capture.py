@@ -183,20 +183,28 @@ class CaptureController:
     def rigid_arm_state(self, q, qd, state: RigidEquivalentState | None = None):
         """(q~, qd~): the rigid-equivalent arm - joints y, rates w, links undeformed, base
         velocity from the actual base momentum p_b = (M qd)_b (module docstring)."""
-        model = self.model
         if state is None:
             state = self.rigid_equivalent.evaluate(q, qd)
+        q_rigid, qd_rigid, _ = self._rigid_arm(state)
+        return q_rigid, qd_rigid
+
+    def _rigid_arm(self, state: RigidEquivalentState
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """(q~, qd~, M(q~)) of :meth:`rigid_arm_state`, the base velocity from
+        M_bb qd~_b = p_b - M_bj w; M(q~) is None when no base coordinate is free (no solve)."""
+        model = self.model
         q_rigid = state.q.copy()
         qd_rigid = state.qd.copy()
         q_rigid[model.joint_slice], qd_rigid[model.joint_slice] = state.y, state.w
         q_rigid[model.flex_slice], qd_rigid[model.flex_slice] = 0.0, 0.0
         base = self.rigid_equivalent.base
+        M = None
         if len(base):
             p_b = state.p[base]
             M = model.mass_matrix(q_rigid)
             j = self.rigid_equivalent.joints
             qd_rigid[base] = np.linalg.solve(block(M, base, base), p_b - block(M, base, j) @ state.w)
-        return q_rigid, qd_rigid
+        return q_rigid, qd_rigid, M
 
     def hand_error(self, t: float, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(e, e_dot) = (x~ - x_d, x~_dot - x_d_dot) of the rigid-equivalent hand at time t."""
@@ -209,6 +217,11 @@ class CaptureController:
                                f_ee: np.ndarray | None) -> np.ndarray:
         """x_dd_cmd = x_d_dd + D_pc^-1 (F_h - K_dc e_dot - K_pc e) (eq. 17) [m/s^2]."""
         _, _, x_d_ddot = evaluate_reference(self.reference, t, POSITION_ROWS, "hand")
+        return self._impedance(x_d_ddot, e, e_dot, f_ee)
+
+    def _impedance(self, x_d_ddot: np.ndarray, e: np.ndarray, e_dot: np.ndarray,
+                   f_ee: np.ndarray | None) -> np.ndarray:
+        """Eq. 17 solved for the hand acceleration, given the reference acceleration x_d_dd."""
         force = np.zeros(POSITION_ROWS) if f_ee is None else f_ee[:POSITION_ROWS]
         return x_d_ddot + (force - self.damping * e_dot - self.stiffness * e) / self.inertia
 
@@ -236,13 +249,13 @@ class CaptureController:
 
     def _joint_acceleration(self, t: float, state: RigidEquivalentState,
                             f_ee: np.ndarray | None) -> np.ndarray:
-        q_rigid, qd_rigid = self.rigid_arm_state(state.q, state.qd, state)
-        rigid = self.rigid_arm.evaluate(q_rigid, qd_rigid)
+        q_rigid, qd_rigid, M_rigid = self._rigid_arm(state)
+        rigid = self.rigid_arm._evaluate(q_rigid, qd_rigid, M_rigid)
         pose, J, J_dot = self.model.end_effector_state(q_rigid, qd_rigid)
-        x_d, x_d_dot, _ = evaluate_reference(self.reference, t, POSITION_ROWS, "hand")
+        x_d, x_d_dot, x_d_ddot = evaluate_reference(self.reference, t, POSITION_ROWS, "hand")
         e = pose[:POSITION_ROWS] - x_d
         e_dot = J[:POSITION_ROWS] @ qd_rigid - x_d_dot
-        x_dd_cmd = self.impedance_acceleration(t, e, e_dot, f_ee)
+        x_dd_cmd = self._impedance(x_d_ddot, e, e_dot, f_ee)
         return self._task_to_joints(rigid, J, J_dot, x_dd_cmd, f_ee, state.w)
 
     def joint_acceleration(self, t: float, q, qd, f_ee=None) -> np.ndarray:

@@ -144,13 +144,14 @@ class ComputedTorqueController:
         return self.limit.saturated
 
     def tracked(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
-        """The tracked joint coordinates and rates: (y, w) or (theta, theta_dot)."""
+        """The tracked joint coordinates and rates: (y, w) or (theta, theta_dot); ValueError
+        on wrong shapes (``outputs`` checks q, qd itself)."""
+        if self.output == "rigid_equivalent":
+            return self.rigid_equivalent.outputs(q, qd)
         model = self.model
         q = as_vector(q, model.n_dof, "q")
         qd = as_vector(qd, model.n_dof, "qd")
-        if self.output == "joint":
-            return q[model.joint_slice].copy(), qd[model.joint_slice].copy()
-        return self.rigid_equivalent.outputs(q, qd)
+        return q[model.joint_slice].copy(), qd[model.joint_slice].copy()
 
     def joint_error(self, t: float, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(e, e_dot) of the tracked coordinates at time t (e = reference - tracked)."""

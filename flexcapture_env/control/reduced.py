@@ -183,9 +183,14 @@ class ReducedDynamics:
     def evaluate(self, q, qd) -> ReducedState:
         """The reduced dynamics at (q, qd); raises ValueError on wrong shapes."""
         robot = self.robot
-        q = as_vector(q, robot.n_dof, "q")
-        qd = as_vector(qd, robot.n_dof, "qd")
-        M = robot.mass_matrix(q)
+        return self._evaluate(as_vector(q, robot.n_dof, "q"), as_vector(qd, robot.n_dof, "qd"))
+
+    def _evaluate(self, q: np.ndarray, qd: np.ndarray, M: np.ndarray | None = None) -> ReducedState:
+        """:meth:`evaluate` for a checked state; ``M``, when given, must be the model's
+        ``mass_matrix(q)`` (a caller that already has it saves its evaluation)."""
+        robot = self.robot
+        if M is None:
+            M = robot.mass_matrix(q)
         h = robot.velocity_forces(q, qd) + robot.elastic_forces(q) + robot.damping @ qd
         j, r, n_j = self._j, self._r, len(self.joints)
         M_jj = block(M, j, j)

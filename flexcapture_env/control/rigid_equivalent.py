@@ -56,8 +56,12 @@ from typing import Sequence
 
 import numpy as np
 
+from flexcapture_env.control import _kernel
 from flexcapture_env.control.reduced import as_vector, block, index_set
 from flexcapture_env.model.robot import FlexibleSpaceRobot
+
+#: Model backend whose packed parameters the compiled path (``control/_kernel.py``) evaluates.
+COMPILED_BACKEND = "numba"
 
 
 @dataclass(frozen=True)
@@ -105,6 +109,11 @@ class RigidEquivalentState:
 class RigidEquivalent:
     """Evaluates :class:`RigidEquivalentState` for a model robot.
 
+    With the robot's ``"numba"`` backend :meth:`evaluate` and :meth:`outputs` run one compiled
+    call (``flexcapture_env/control/_kernel.py``, ~20 us instead of ~150 us for 15 dof); the
+    numpy code (:meth:`_evaluate_numpy`, :meth:`_outputs_numpy`) is the readable reference
+    and runs for the ``"numpy"`` backend.
+
     :param robot: the controller's model.
     :param frozen: coordinates held fixed in the model and the plant (base and/or flexible
         indices), e.g. the base of a clamped robot; they drop out of the momentum balance.
@@ -126,14 +135,42 @@ class RigidEquivalent:
         self._j, self._b, self._f = (index_set(self.joints), index_set(self.base),
                                      index_set(self.flex))
         self._jf = index_set(np.concatenate([self.joints, self.flex]))
+        self._n_dof = robot.n_dof
+        #: (joints, base, flex) as contiguous int64 arrays for the compiled kernel.
+        self._kernel_indices = tuple(np.ascontiguousarray(a, dtype=np.int64)
+                                     for a in (self.joints, self.base, self.flex))
+
+    @property
+    def compiled(self) -> bool:
+        """Whether :meth:`evaluate` and :meth:`outputs` run the compiled kernel (the robot's
+        backend is ``"numba"``) rather than the numpy reference path."""
+        return self.robot.backend == COMPILED_BACKEND
+
+    def _check_state(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
+        """(q, qd) as finite contiguous float vectors (n_dof,); ValueError otherwise."""
+        return as_vector(q, self._n_dof, "q"), as_vector(qd, self._n_dof, "qd")
+
+    def _singular(self, q: np.ndarray) -> np.linalg.LinAlgError:
+        """The error of the compiled path for a singular M_bb or Mt_jj (numpy's type)."""
+        return np.linalg.LinAlgError(
+            f"singular base or base-eliminated joint inertia (M_bb or Mt_jj) at q = {q}")
 
     def outputs(self, q, qd) -> tuple[np.ndarray, np.ndarray]:
         """(y, w): rigid-equivalent joint angles [rad] and rates [rad/s] (cheaper than
-        :meth:`evaluate`: no Coriolis matrix)."""
+        :meth:`evaluate`: no Coriolis matrix); ValueError on wrong shapes."""
+        q, qd = self._check_state(q, qd)
+        if not self.compiled:
+            return self._outputs_numpy(q, qd)
         robot = self.robot
-        q = as_vector(q, robot.n_dof, "q")
-        qd = as_vector(qd, robot.n_dof, "qd")
-        Mt_jj, Mt_jf, _ = self._base_eliminated(robot.mass_matrix(q))
+        ok, y, w = _kernel.rigid_equivalent_outputs(robot.fpar, robot.ipar, q, qd,
+                                                    *self._kernel_indices)
+        if not ok:
+            raise self._singular(q)
+        return y, w
+
+    def _outputs_numpy(self, q: np.ndarray, qd: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Reference path of :meth:`outputs` (readable numpy; q, qd already checked)."""
+        Mt_jj, Mt_jf, _ = self._base_eliminated(self.robot.mass_matrix(q))
         return self._y_w(q, qd, Mt_jj, Mt_jf)
 
     def rigid_inertia(self, q) -> np.ndarray:
@@ -160,10 +197,29 @@ class RigidEquivalent:
         return q[j] + corr[:, 0], qd[j] + corr[:, 1]
 
     def evaluate(self, q, qd) -> RigidEquivalentState:
-        """All quantities of the law (*) at (q, qd); ValueError on wrong shapes."""
+        """All quantities of the law (*) at (q, qd); ValueError on wrong shapes.
+
+        With the ``"numba"`` model backend one compiled call (``control/_kernel.py``) evaluates
+        them; otherwise :meth:`_evaluate_numpy`, the readable reference, does.
+        """
+        q, qd = self._check_state(q, qd)
+        if not self.compiled:
+            return self._evaluate_numpy(q, qd)
+        return self._evaluate_compiled(q, qd)
+
+    def _evaluate_compiled(self, q: np.ndarray, qd: np.ndarray) -> RigidEquivalentState:
+        """:meth:`evaluate` by the compiled kernel (q, qd already checked)."""
         robot = self.robot
-        q = as_vector(q, robot.n_dof, "q")
-        qd = as_vector(qd, robot.n_dof, "qd")
+        ok, y, w, Mt_jj, bias, coupling, p = _kernel.rigid_equivalent_state(
+            robot.fpar, robot.ipar, q, qd, *self._kernel_indices)
+        if not ok:
+            raise self._singular(q)
+        return RigidEquivalentState(q, qd, y, w, Mt_jj, bias, self.joints, self.base, coupling, p)
+
+    def _evaluate_numpy(self, q: np.ndarray, qd: np.ndarray) -> RigidEquivalentState:
+        """Reference path of :meth:`evaluate`: the module docstring's equations in numpy
+        (q, qd already checked)."""
+        robot = self.robot
         M = robot.mass_matrix(q)
         C = robot.coriolis_matrix(q, qd)
         M_dot = C + C.T
