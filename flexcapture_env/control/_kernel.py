@@ -143,6 +143,18 @@ def rigid_equivalent_outputs(fpar, ipar, q, qd, joints, base, flex):
 
 
 @njit(cache=True)
+def _transpose_times(C, x, rows):
+    """(C^T x)[rows]."""
+    out = np.empty(rows.shape[0])
+    for a in range(rows.shape[0]):
+        acc = 0.0
+        for k in range(x.shape[0]):
+            acc += C[k, rows[a]] * x[k]
+        out[a] = acc
+    return out
+
+
+@njit(cache=True)
 def rigid_equivalent_state(fpar, ipar, q, qd, joints, base, flex):
     """All quantities of the momentum law (*) at (q, qd) (module docstring for the equations).
 
@@ -179,12 +191,7 @@ def rigid_equivalent_state(fpar, ipar, q, qd, joints, base, flex):
     if not ok:
         return False, y, w, Mt_jj, bias, coupling, p
     # g on the joint and base rows: (Mdot qd - C qd)_r = (C^T qd)_r (no elastic, no damping there)
-    g_j = np.empty(nj)
-    for a in range(nj):
-        acc = 0.0
-        for k in range(n):
-            acc += C[k, joints[a]] * qd[k]
-        g_j[a] = acc
+    g_j = _transpose_times(C, qd, joints)
     # Mt_jj_dot starts as Mdot_jj; bias_momentum as -g_j
     Mt_jj_dot = np.empty((nj, nj))
     for a in range(nj):
@@ -192,12 +199,7 @@ def rigid_equivalent_state(fpar, ipar, q, qd, joints, base, flex):
             Mt_jj_dot[a, c] = C[joints[a], joints[c]] + C[joints[c], joints[a]]
         bias[a] = -g_j[a]
     if nb > 0:
-        g_b = np.empty(nb)
-        for k in range(nb):
-            acc = 0.0
-            for m in range(n):
-                acc += C[m, base[k]] * qd[m]
-            g_b[k] = acc
+        g_b = _transpose_times(C, qd, base)
         # S_dot^T = M_bb^-1 (Mdot_bj - Mdot_bb coupling): column a of it is row a of S_dot
         S_dot = np.empty((nj, nb))
         col = np.empty(nb)
