@@ -11,6 +11,9 @@ interpreter (the ``module:`` prefix imports the package first).
   (``python benchmarks/bench_env.py --physics-step``): peak impact force within 0.01 %, max base
   attitude deviation 1.0 %, base drift 0.4 %, control effort 0.7 %, capture time 0.1 %; the
   strain energy left after the capture (~3e-8 J) 11 %. At 10 ms the attitude is 6 % off, so 5 ms.
+  Over seeds 0..99 one episode ends differently: seed 46 meets the capture condition only
+  marginally, grasps at 1 ms and times out at 5 ms (same impact, 3.98 N); the zero-residual
+  success rate is 99 % (``benchmarks/bench_env.py --success-rate``).
 * ``FlexCapturePaper-v0``: config ``paper_2link`` (2 ms control period), the config's 1 ms step
   (its undamped 23 Hz link mode under the printed base inertia reacts to the step: at 2 ms one
   of 10 randomised seeds that fails at 1 ms captures, and the base attitude and the control
