@@ -40,7 +40,7 @@ G_SINCE, G_LAST_T, G_LAST_GAP = range(3)
 # the contact of the last substep evaluated (out): gap, normal (2), point (2), force (2),
 # normal force, penetration rate, slip speed
 N_CONTACT_OUT = 10
-#: closing time tolerance [s] of the capture condition (as ``CaptureWorld._check_grasp``)
+#: closing-time tolerance [s] of the capture condition (also used by ``CaptureWorld._check_grasp``)
 CLOSING_TOLERANCE_S = 1e-12
 
 
@@ -179,7 +179,6 @@ def contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, 
             t_pose[2] = t_pose[2] + 0.5 * h * (w0 + t_vel[2])
         forces_out[j, 0] = fx
         forces_out[j, 1] = fy
-        checked = checked or contact_out[7] > 0.0
         if math.hypot(fx, fy) > cap[CAP_FORCE]:
             return FORCE_LIMIT, j
     return DONE, n_sub

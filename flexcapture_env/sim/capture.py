@@ -340,7 +340,7 @@ class CaptureWorld:
             if last is not None and last[1] > envelope and last[0] < t:
                 t_last, gap_last = last
                 self.in_envelope_since = t - (t - t_last) * (envelope - cs.gap_m) / (gap_last - cs.gap_m)
-        closed = t - self.in_envelope_since >= self.capture_cfg.closing_time_s - 1e-12
+        closed = t - self.in_envelope_since >= self.capture_cfg.closing_time_s - _contact_kernel.CLOSING_TOLERANCE_S
         if closed and rel_speed <= self.capture_cfg.max_relative_speed_m_s:
             self.attach(pose, J, t)
 
@@ -369,7 +369,7 @@ class CaptureWorld:
         """(x, y, theta) of the target; after the grasp, where the hand holds it."""
         if not self.grasped:
             return self.target.pose.copy()
-        pose = self.robot.end_effector(self.q)
+        pose = self.hand_state()[0]
         com = pose[:2] + rotation(pose[2]) @ self.grasp_offset
         return np.array([com[0], com[1], pose[2] + self.grasp_relative_angle])
 
