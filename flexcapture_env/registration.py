@@ -14,6 +14,13 @@ interpreter (the ``module:`` prefix imports the package first).
   Over seeds 0..99 one episode ends differently: seed 46 meets the capture condition only
   marginally, grasps at 1 ms and times out at 5 ms (same impact, 3.98 N); the zero-residual
   success rate is 99 % (``benchmarks/bench_env.py --success-rate``).
+  Observation scales (``observation_scales``) of the base attitude 2e-3 rad and of its rate
+  5e-3 rad/s instead of the shared 0.05 and 0.05 (which fit paper_2link's 0.14 rad swings): the
+  zero-residual baseline's max attitude deviation over seeds 0..9 is 0.35 .. 2.5 mrad, its peak
+  rate 0.6 .. 6.9 mrad/s; at 0.05 these entries were 0.01 .. 0.05 units, at the level of the
+  default sensor noise (0.01 units = 0.5 mrad, 0.5 mrad/s). With the fitted scales the same
+  0.01 units are 20 urad (4 arcsec, a star tracker's class) and 50 urad/s (a gyro's), and the
+  reward's base costs take the same references (``rewards``).
 * ``FlexCapturePaper-v0``: config ``paper_2link`` (2 ms control period), the config's 1 ms step
   (its undamped 23 Hz link mode under the printed base inertia reacts to the step: at 2 ms one
   of 10 randomised seeds that fails at 1 ms captures, and the base attitude and the control
@@ -34,7 +41,11 @@ VECTOR_ENTRY_POINT = "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
 #: id -> config name
 ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2link"}
 #: id -> registered kwargs besides the config (module docstring)
-ENV_KWARGS = {"FlexCapture-v0": {"physics_dt_s": 0.005}, "FlexCapturePaper-v0": {}}
+ENV_KWARGS = {
+    "FlexCapture-v0": {"physics_dt_s": 0.005,
+                       "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}},
+    "FlexCapturePaper-v0": {},
+}
 
 
 def register_envs() -> None:

@@ -15,7 +15,7 @@ from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.envs import FAILURE_CODES, FlexCaptureEnv, FlexCaptureVectorEnv
 from flexcapture_env.envs.capture_env import failure_code, max_episode_steps_for, rigid_hand_start
 from flexcapture_env.envs.observation import ObservationLayout
-from flexcapture_env.envs.rewards import DEFAULT_WEIGHTS, TERMS
+from flexcapture_env.envs.rewards import COL, DEFAULT_WEIGHTS, INPUTS, TERMS, RewardFunction
 from flexcapture_env.mission import CaptureMission, Phase
 from flexcapture_env.model.target import TargetBody
 from flexcapture_env.registration import ENV_CONFIGS, ENV_KWARGS, register_envs
@@ -223,6 +223,26 @@ def test_observation_layout_is_documented():
     assert 1.0 < np.hypot(*obs[sl["hand_to_capture"]]) < 5.0  # ~0.29 m over the 0.1 m scale
 
 
+def test_observation_scales_set_the_entries_and_the_base_costs():
+    """observation_scales divides the raw quantity by the given scale, and the reward's base
+    cost takes the same reference: with the registered 2e-3 rad an attitude deviation of 1e-3 rad
+    reads 0.5 and costs w dt s(0.5) = w dt 0.2, against 0.02 and w dt 4e-4 at the shared 0.05."""
+    layout = ObservationLayout.build(3, [20.0, 10.0, 5.0], {"base_attitude": 2e-3})
+    raw = np.zeros(layout.size)
+    raw[layout.slices["base_attitude"]] = 1e-3
+    assert layout.scale(raw)[layout.slices["base_attitude"]][0] == pytest.approx(0.5, rel=1e-6)
+    default = ObservationLayout.build(3, [20.0, 10.0, 5.0])
+    assert default.scale(raw)[default.slices["base_attitude"]][0] == pytest.approx(0.02, rel=1e-6)
+    x = np.zeros((1, len(INPUTS)))
+    x[0, COL["base_attitude_dev"]] = 1e-3
+    for scales, s in (({"base_attitude": 2e-3}, 0.25 / 1.25), (None, 4e-4 / (1 + 4e-4))):
+        terms = RewardFunction({"base_attitude": 1.0}, 0.01, 200.0, scales).terms(x)
+        assert terms["base_attitude"][0] == pytest.approx(-0.01 * s, rel=1e-12)
+    env = gym.make("flexcapture_env:FlexCapture-v0")
+    assert env.unwrapped.reward_function.scales["base_attitude"] == 2e-3
+    assert env.unwrapped.layout.inv_scale[env.unwrapped.layout.slices["base_rate"]][0] == pytest.approx(200.0)
+
+
 # ------------------------------------------------------------------------------ episode ends
 def test_failure_codes():
     assert failure_code(None) is None
@@ -299,7 +319,10 @@ def test_bad_kwargs():
                           ({"control_frequency_hz": 300.0}, "whole multiple"),
                           ({"target_mass_scale_range": (1.2, 0.8)}, "low <= high"),
                           ({"target_position_range_m": -0.1}, "half-width"),
-                          ({"obs_noise_std": -1.0}, "obs_noise_std"), ({"render_mode": "ansi"}, "render_mode")]:
+                          ({"obs_noise_std": -1.0}, "obs_noise_std"), ({"render_mode": "ansi"}, "render_mode"),
+                          ({"observation_scales": {"attitude": 1e-3}}, "scaled entries: base_position"),
+                          ({"observation_scales": {"base_rate": 0.0}}, "> 0"),
+                          ({"observation_scales": [1e-3]}, "dict of entry")]:
         with pytest.raises(ValueError, match=match), warnings.catch_warnings():
             warnings.simplefilter("ignore")  # gym.make's own warning about render_mode="ansi"
             make(**kwargs)

@@ -22,7 +22,7 @@ from gymnasium import spaces
 from flexcapture_env.config import Config, load_config
 from flexcapture_env.control.capture import SingularConfigurationError
 from flexcapture_env.control.model_error import estimated_model
-from flexcapture_env.envs.observation import OBS_BOUND, ObservationLayout
+from flexcapture_env.envs.observation import OBS_BOUND, ObservationLayout, resolve_scales
 from flexcapture_env.envs.randomization import (
     DEFAULT_LINK_STIFFNESS_SCALE_RANGE,
     DEFAULT_TARGET_MASS_SCALE_RANGE,
@@ -86,6 +86,7 @@ class EnvOptions:
     link_stiffness_scale_range: tuple = DEFAULT_LINK_STIFFNESS_SCALE_RANGE
     tip_mass_scale_range: tuple = DEFAULT_TIP_MASS_SCALE_RANGE
     obs_noise_std: float | None = None
+    observation_scales: Mapping | None = None
     render_mode: str | None = None
     render_deformation_scale: float = 100.0
     render_size: tuple = (640, 480)
@@ -120,6 +121,7 @@ class EnvOptions:
         if self.obs_noise_std is not None and not (isinstance(self.obs_noise_std, (int, float))
                                                    and np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
             raise ValueError(f"obs_noise_std must be None or a number >= 0, got {self.obs_noise_std!r}")
+        resolve_scales(self.observation_scales)
         if self.render_mode is not None and self.render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {self.render_mode!r}")
         if not (isinstance(self.render_deformation_scale, (int, float)) and self.render_deformation_scale >= 0):
@@ -213,7 +215,7 @@ class CaptureTask:
         self.n_joints = self.config.robot.n_links
         self.limit = np.asarray(self.config.control.torque_limit_Nm, dtype=float)
         self.residual_gain = options.residual_scale * self.limit
-        self.layout = ObservationLayout.build(self.n_joints, self.limit)
+        self.layout = ObservationLayout.build(self.n_joints, self.limit, options.observation_scales)
         self.model = estimated_model(self.config)
         self.factory = MissionFactory(self.config, self.model)
         self.ranges = options.ranges()
@@ -462,9 +464,13 @@ class FlexCaptureEnv(gym.Env):
     | next 1         | time left over the time limit, 1 -> 0                | -      | -         |
     | last n         | the baseline torque over the actuator limit          | -      | limit     |
 
-    (n = 3 joints: 34 entries; n = 2: 29.) ``obs_noise_std`` adds Gaussian noise of that std
-    (in these units) to every measured entry (not the flags, phase, time and baseline torque),
-    from ``np_random``; None (default) means 0.01 when ``randomize`` else 0.
+    (n = 3 joints: 34 entries; n = 2: 29.) The scales are ``observation.SCALES``;
+    ``observation_scales`` overrides some of them (``FlexCapture-v0`` is registered with
+    base_attitude 2e-3 rad and base_rate 5e-3 rad/s, its own baseline excursions; see
+    ``flexcapture_env.registration``). ``obs_noise_std`` adds Gaussian noise of that std
+    (in these units, so a noise of std x scale in physical units) to every measured entry (not
+    the flags, phase, time and baseline torque), from ``np_random``; None (default) means 0.01
+    when ``randomize`` else 0.
 
     ## Rewards
     A weighted sum of the terms in ``info["reward_terms"]`` (progress to the capture point, base
@@ -512,7 +518,8 @@ class FlexCaptureEnv(gym.Env):
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
       ``tip_mass_scale_range`` ((0.9, 1.1)): ``randomization``;
-    * ``obs_noise_std``: above;
+    * ``obs_noise_std``, ``observation_scales`` (dict entry -> scale, also the references of
+      the base costs of the reward): above;
     * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link
       bending drawn magnified), ``render_size`` ((640, 480) pixels): ``rendering``.
 
@@ -531,7 +538,8 @@ class FlexCaptureEnv(gym.Env):
         self.layout = self.task.layout
         self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, shape=(self.layout.size,), dtype=np.float32)
         self.reward_function = RewardFunction(self.options.reward_weights, self.task.period,
-                                              self.config.capture.max_contact_force_N)
+                                              self.config.capture.max_contact_force_N,
+                                              self.options.observation_scales)
         self._raw = np.zeros(self.layout.size)
         self._reward_row = np.zeros((1, len(INPUTS)))
         self._renderer = None

@@ -45,6 +45,7 @@ the true state): noise is a property of the policy's sensors.
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,6 +65,27 @@ SCALES: dict[str, float] = {
     "handle_to_hand": 0.1,
     "contact_force": 10.0,
 }
+
+
+def resolve_scales(scales: Mapping[str, float] | None) -> dict[str, float]:
+    """:data:`SCALES` updated by ``scales`` (the ``observation_scales`` kwarg); ValueError naming the
+    valid entries for an unknown key, or for a scale that is not a positive finite number."""
+    out = dict(SCALES)
+    if scales is None:
+        return out
+    if not isinstance(scales, Mapping):
+        raise ValueError(f"observation_scales must be a dict of entry -> scale, got {type(scales).__name__}")
+    for key, value in scales.items():
+        if key not in out:
+            raise ValueError(f"observation_scales: unknown entry {key!r}; scaled entries: {', '.join(SCALES)}")
+        try:
+            v = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"observation_scales[{key!r}] must be a number, got {value!r}") from None
+        if not (np.isfinite(v) and v > 0):
+            raise ValueError(f"observation_scales[{key!r}] must be finite and > 0, got {value!r}")
+        out[key] = v
+    return out
 #: Observations are clipped to +-OBS_BOUND (the Box bounds): reached only by a diverging state.
 OBS_BOUND = 1.0e4
 #: Entries that are flags or fractions: neither scaled nor noisy.
@@ -93,7 +115,9 @@ class ObservationLayout:
     noisy: np.ndarray  # (size,) bool
 
     @classmethod
-    def build(cls, n_joints: int, torque_limit_Nm) -> "ObservationLayout":
+    def build(cls, n_joints: int, torque_limit_Nm, scales: Mapping[str, float] | None = None) -> "ObservationLayout":
+        """The layout for ``n_joints``; ``scales`` overrides entries of :data:`SCALES` (``resolve_scales``)."""
+        scales = resolve_scales(scales)
         limit = np.asarray(torque_limit_Nm, dtype=float).reshape(-1)
         if limit.shape != (n_joints,):
             raise ValueError(f"torque_limit_Nm must have {n_joints} entries, got {limit.shape}")
@@ -108,7 +132,7 @@ class ObservationLayout:
                 scale.extend([1.0] * size)
                 noisy.extend([False] * size)
             else:
-                scale.extend([SCALES[name]] * size)
+                scale.extend([scales[name]] * size)
                 noisy.extend([True] * size)
         return cls(int(n_joints), slices, 1.0 / np.asarray(scale), np.asarray(noisy, dtype=bool))
 

@@ -12,9 +12,9 @@ term            per step                                                       w
 progress        + w (d_prev - d) / d_0, d = |hand - capture point|, until       1.0
                 the grasp (potential-based shaping: sums to (d_0 - d_grasp)/d_0
                 over an episode, so it cannot be farmed)
-base_attitude   - w dt s(dtheta_0 / 0.05 rad), base attitude deviation          0.1
-base_position   - w dt s(|dp_0| / 0.01 m), base drift from the start             0.1
-base_rate       - w dt s(sqrt((|v_0| / 0.005 m/s)^2 + (omega_0 / 0.05 rad/s)^2))  0.1
+base_attitude   - w dt s(dtheta_0 / r_att), base attitude deviation            0.1
+base_position   - w dt s(|dp_0| / r_pos), base drift from the start             0.1
+base_rate       - w dt s(sqrt((|v_0| / r_vel)^2 + (omega_0 / r_rate)^2))          0.1
 impact_peak     - w (rise of the episode's peak contact force this step) /       1.0
                 F_max (sums to peak / F_max, F_max = capture.max_contact_force_N)
 impact_over     - w min(1, max(0, F_step - F_th) / (F_max - F_th)), F_step the    1.0
@@ -29,8 +29,10 @@ failure         - w once, when the mission fails (or the physics diverges)      
 
 Reasoning behind the defaults:
 
-* The reference values inside the costs are the observation scales (``observation.SCALES``):
-  a deviation the size of a typical baseline excursion costs about half its weight.
+* The references r_att, r_pos, r_vel, r_rate inside the costs are the observation scales of
+  base_attitude, base_position, base_velocity, base_rate (``observation.SCALES``: 0.05 rad,
+  0.01 m, 0.005 m/s, 0.05 rad/s, or the env's ``observation_scales``): a deviation the size of a
+  typical baseline excursion costs about half its weight.
 * Every running cost is bounded by its weight per second, so all of them together cost at
   most 0.45 per second, < 5 over the ~10 s time limit of ``three_link``: no disturbance makes
   failing early (- 10) better than carrying on, and a captured-and-stabilised episode (+ 10
@@ -48,7 +50,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from flexcapture_env.envs.observation import SCALES
+from flexcapture_env.envs.observation import resolve_scales
 
 #: term -> default weight (see the module docstring).
 DEFAULT_WEIGHTS: dict[str, float] = {
@@ -118,23 +120,25 @@ def _sat(x: np.ndarray) -> np.ndarray:
 class RewardFunction:
     """Vectorised reward: ``terms(inputs)`` for an (N, len(INPUTS)) array -> dict of (N,) arrays."""
 
-    def __init__(self, weights: Mapping[str, float] | None, control_period_s: float, max_contact_force_N: float):
+    def __init__(self, weights: Mapping[str, float] | None, control_period_s: float, max_contact_force_N: float,
+                 scales: Mapping[str, float] | None = None):
         self.weights = resolve_weights(weights)
+        self.scales = resolve_scales(scales)  # the observation scales: the cost references
         self.dt = float(control_period_s)
         self.f_max = float(max_contact_force_N)
         self.f_threshold = IMPACT_THRESHOLD_FRACTION * self.f_max
 
     def terms(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        w, dt = self.weights, self.dt
+        w, dt, ref = self.weights, self.dt, self.scales
         c = COL
-        base_rate = np.sqrt((x[:, c["base_speed"]] / SCALES["base_velocity"]) ** 2
-                            + (x[:, c["base_rate"]] / SCALES["base_rate"]) ** 2)
+        base_rate = np.sqrt((x[:, c["base_speed"]] / ref["base_velocity"]) ** 2
+                            + (x[:, c["base_rate"]] / ref["base_rate"]) ** 2)
         over = np.minimum(np.maximum((x[:, c["step_force_N"]] - self.f_threshold) / (self.f_max - self.f_threshold),
                                      0.0), 1.0)
         return {
             "progress": w["progress"] * x[:, c["progress"]],
-            "base_attitude": -w["base_attitude"] * dt * _sat(x[:, c["base_attitude_dev"]] / SCALES["base_attitude"]),
-            "base_position": -w["base_position"] * dt * _sat(x[:, c["base_position_dev"]] / SCALES["base_position"]),
+            "base_attitude": -w["base_attitude"] * dt * _sat(x[:, c["base_attitude_dev"]] / ref["base_attitude"]),
+            "base_position": -w["base_position"] * dt * _sat(x[:, c["base_position_dev"]] / ref["base_position"]),
             "base_rate": -w["base_rate"] * dt * _sat(base_rate),
             "impact_peak": -w["impact_peak"] * x[:, c["peak_rise_N"]] / self.f_max,
             "impact_over": -w["impact_over"] * over,

@@ -265,7 +265,8 @@ class FlexCaptureVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.reward_function = RewardFunction(self.options.reward_weights, probe.period,
-                                              self.config.capture.max_contact_force_N)
+                                              self.config.capture.max_contact_force_N,
+                                              self.options.observation_scales)
         self.noise_std = self.options.noise_std
         self._last_obs = np.zeros((self.num_envs, self.layout.size), dtype=np.float32)
         self._started = False
