@@ -20,7 +20,7 @@ from flexcapture_env.planning import (
     plan_capture_trajectory,
     predict_base_motion,
 )
-from flexcapture_env.planning.inverse_kinematics import rigid_configuration
+from flexcapture_env.planning.inverse_kinematics import _Task, rigid_configuration, solve_ik_along_path
 
 #: Acceptance 2 move: three_link hand 0.3 m in -x (towards the base), in 3 s, then 1 s at rest.
 MOVE_3L = np.array([-0.3, 0.0])
@@ -173,6 +173,41 @@ def test_knots_are_hit_and_base_poses_are_consistent(name, mode):
         np.testing.assert_allclose(plan.knot_base_poses[:, 2], plan.knot_base_poses[0, 2], rtol=0, atol=1e-12)
     else:
         assert abs(plan.predicted_base_rotation_rad) > 1e-2
+
+
+@pytest.mark.parametrize("name, mode", [("three_link", "reactionless"), ("three_link", "generalized_jacobian"),
+                                        ("three_link", "fixed_base"), ("paper_2link", "generalized_jacobian"),
+                                        ("paper_2link", "fixed_base")])
+def test_compiled_ik_step_equals_the_readable_one(name, mode):
+    """The compiled resolved-rate step (``_ik_kernel``, what the numba backend plans with) equals
+    ``_Task.system`` + ``solve`` (readable, maps from ``free_floating_maps`` of the numpy-backend
+    robot, i.e. the independent equations of ``equations.py``) at random configurations, rates and
+    Newton steps, to 1e-12; the whole knot plan of both paths agrees to 1e-12."""
+    robot = robot_for(name)
+    reference_robot = FlexibleSpaceRobot(load_config(name), backend="numpy")
+    move = MOVE_3L if name == "three_link" else MOVE_2L
+    _, q0, _, target = start_and_target(name, move)
+    hand0 = robot.end_effector(q0)
+    path = CartesianTrigSpline(hand0[:2], target, float(hand0[2]), 1.0)
+    fast, slow = _Task(robot, path, mode), _Task(reference_robot, path, mode)
+    assert fast.compiled and not slow.compiled
+    rng = np.random.default_rng(11)
+    x0 = np.concatenate([q0[robot.base_slice], q0[robot.joint_slice]])
+    for _ in range(20):
+        x = x0 + rng.normal(0.0, 0.05, x0.shape)
+        s = float(rng.uniform(0, 1))
+        for gain in (0.0, 10.0):
+            np.testing.assert_allclose(fast.rates(x, s, gain), slow.rates(x, s, gain), rtol=0, atol=1e-12)
+        step_fast, e_fast, p_fast = fast._newton_step(x, s, 0.0)
+        step_slow, e_slow, p_slow = slow._newton_step(x, s, 0.0)
+        np.testing.assert_allclose(step_fast, step_slow, rtol=0, atol=1e-12)
+        assert e_fast == pytest.approx(e_slow, rel=1e-12) and p_fast == pytest.approx(p_slow, rel=1e-12)
+    if mode != "fixed_base":
+        knots = np.linspace(0.0, 1.0, 4)
+        a = solve_ik_along_path(robot, q0, path, knots, mode=mode)
+        b = solve_ik_along_path(reference_robot, q0, path, knots, mode=mode)
+        for u, v in ((a.joint_angles, b.joint_angles), (a.base_poses, b.base_poses), (a.joint_slopes, b.joint_slopes)):
+            np.testing.assert_allclose(u, v, rtol=0, atol=1e-12)
 
 
 def test_rigid_simulation_follows_the_predicted_base_motion():

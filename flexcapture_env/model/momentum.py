@@ -76,6 +76,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg
 
+from flexcapture_env.model._momentum_kernel import free_floating_maps_kernel
 from flexcapture_env.model.validation import as_finite_vector
 
 if TYPE_CHECKING:  # robot.py may delegate to this module; no import cycle at run time
@@ -133,8 +134,14 @@ class FreeFloatingMaps:
 
 
 def free_floating_maps(robot: FlexibleSpaceRobot, q) -> FreeFloatingMaps:
-    """B_j, B_f of eq. 6 and the generalized Jacobian J*, J*_f at q (module docstring)."""
+    """B_j, B_f of eq. 6 and the generalized Jacobian J*, J*_f at q (module docstring).
+
+    The numba backend evaluates them in one compiled call (``_momentum_kernel``)."""
     q = robot._q(q)
+    if robot.backend == "numba":
+        _, _, B, J_star = free_floating_maps_kernel(robot.fpar, robot.ipar, q, robot._hand_angle_row)
+        nj = robot.n_joints
+        return FreeFloatingMaps(B[:, :nj], B[:, nj:], J_star[:, :nj], J_star[:, nj:])
     B_j, B_f = _coupling(robot, q)
     J = robot.end_effector_jacobian(q)
     J_b = J[:, robot.base_slice]

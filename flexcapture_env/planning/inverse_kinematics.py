@@ -47,6 +47,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from flexcapture_env.model.momentum import NotRedundantError, free_floating_maps
+from flexcapture_env.planning import _ik_kernel
 from flexcapture_env.planning.trig_spline import CartesianTrigSpline
 
 if TYPE_CHECKING:
@@ -112,6 +113,12 @@ class _Task:
         self.robot, self.path, self.mode = robot, path, mode
         self.hold_angle = mode in ("generalized_jacobian", "fixed_base") and n >= 3
         self.n = n
+        #: the numba backend takes the compiled step (``_ik_kernel``); ``system`` / ``solve`` stay
+        #: the readable reference (tests hold the two equal)
+        self.compiled = robot.backend == "numba"
+        self._start = np.asarray(path.start_xy, dtype=float)
+        self._feed = np.ascontiguousarray(path.displacement, dtype=float)
+        self._zero_feed = np.zeros(2)
 
     def system(self, q: np.ndarray, s: float):
         """(A, feed-forward d(task)/ds, task error, B_j) at configuration q and path parameter s."""
@@ -132,34 +139,65 @@ class _Task:
             error.append([self.path.angle_rad - pose[2]])
         return np.vstack(rows), np.concatenate(feed), np.concatenate(error), B_j
 
-    def solve(self, A: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
-        cond = np.linalg.cond(A)
+    def _check_condition(self, cond: float, s: float) -> None:
         if not np.isfinite(cond) or cond > MAX_CONDITION:
             raise ValueError(
                 f"target out of reach along the straight hand path: the {self.mode} task matrix is singular "
                 f"(condition number {cond:.3g}) at path parameter s = {s:.4f} "
                 f"(hand at {self.path.point(s)} m on the way to {self.path.end_xy} m)"
             )
+
+    def solve(self, A: np.ndarray, b: np.ndarray, s: float) -> np.ndarray:
+        self._check_condition(np.linalg.cond(A), s)
         if A.shape[0] == A.shape[1]:
             return np.linalg.solve(A, b)
         return np.linalg.pinv(A) @ b  # more joints than task rows: minimum-norm rates
 
+    def _direction(self, x: np.ndarray, s: float, feed: np.ndarray, gain: float) -> tuple[np.ndarray, float, float, float]:
+        """Compiled (dx, cond(A), |task error|, |hand error|), d theta = A^-1 (feed + gain error);
+        dx is not filled when A is singular (the caller checks cond)."""
+        out = np.empty(3 + self.n)
+        robot = self.robot
+        cond, e_all, e_pos = _ik_kernel.task_direction(
+            robot.fpar, robot.ipar, robot._hand_angle_row, np.asarray(x, dtype=float), self._start + s * self._feed,
+            feed, _ik_kernel.MODE_CODES[self.mode], self.hold_angle, float(self.path.angle_rad), float(gain),
+            MAX_CONDITION, out)
+        return out, cond, e_all, e_pos
+
     def rates(self, x: np.ndarray, s: float, gain: float = ERROR_GAIN) -> np.ndarray:
         """d(q_b, theta)/ds at state x = (q_b, theta)."""
+        if self.compiled:
+            dx, cond, _, _ = self._direction(x, s, self._feed, gain)
+            self._check_condition(cond, s)
+            return dx
         A, feed, error, B_j = self.system(rigid_configuration(self.robot, x[:3], x[3:]), s)
         dtheta = self.solve(A, feed + gain * error, s)
         return np.concatenate([B_j @ dtheta, dtheta])
+
+    def _newton_step(self, x: np.ndarray, s: float, tol: float) -> tuple[np.ndarray | None, float, float]:
+        """(Newton step on the task error, or None once |task error| < tol; |task error|; |hand error|)."""
+        if self.compiled:
+            dx, cond, e_all, e_pos = self._direction(x, s, self._zero_feed, 1.0)
+            if e_all < tol:
+                return None, e_all, e_pos
+            self._check_condition(cond, s)
+            return dx, e_all, e_pos
+        A, _, error, B_j = self.system(rigid_configuration(self.robot, x[:3], x[3:]), s)
+        e_all, e_pos = float(np.linalg.norm(error)), float(np.linalg.norm(error[:2]))
+        if e_all < tol:
+            return None, e_all, e_pos
+        delta = self.solve(A, error, s)
+        return np.concatenate([B_j @ delta, delta]), e_all, e_pos
 
     def polish(self, x: np.ndarray, s: float, tol: float) -> tuple[np.ndarray, float]:
         """Newton steps on the task error until it is below tol; returns (x, hand error [m])."""
         x = x.copy()
         for _ in range(NEWTON_MAX_ITER):
-            A, _, error, B_j = self.system(rigid_configuration(self.robot, x[:3], x[3:]), s)
-            if np.linalg.norm(error) < tol:
-                return x, float(np.linalg.norm(error[:2]))
-            delta = self.solve(A, error, s)
-            x += np.concatenate([B_j @ delta, delta])
-        raise ValueError(f"inverse kinematics did not converge at s = {s:.4f}: task error {np.linalg.norm(error):.3g}")
+            step, e_all, e_pos = self._newton_step(x, s, tol)
+            if step is None:
+                return x, e_pos
+            x += step
+        raise ValueError(f"inverse kinematics did not converge at s = {s:.4f}: task error {e_all:.3g}")
 
 
 def _integrate(f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, s0: float, s1: float) -> np.ndarray:
