@@ -73,13 +73,17 @@ def bench_single_window(n_episodes: int) -> float:
     return n_episodes * WINDOW / elapsed
 
 
-def bench_single_episodes(n_episodes: int) -> tuple[float, float]:
-    """Whole zero-residual episodes: ``step()`` rate, and the rate including ``reset()``."""
+def bench_single_episodes(n_episodes: int) -> tuple[float, float, float]:
+    """Whole zero-residual episodes: ``step()`` rate, the rate including ``reset()``, and the mean
+    ``reset()`` time [s] (the free-floating plan of the approach)."""
     env = _make()
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
-    step_time, steps, start = 0.0, 0, time.perf_counter()
+    env.reset(seed=n_episodes)  # first call: numba cache loads
+    step_time, steps, reset_time, start = 0.0, 0, 0.0, time.perf_counter()
     for seed in range(n_episodes):
+        t0 = time.perf_counter()
         env.reset(seed=seed)
+        reset_time += time.perf_counter() - t0
         while True:
             t0 = time.perf_counter()
             _, _, term, trunc, _ = env.step(zero)
@@ -89,7 +93,7 @@ def bench_single_episodes(n_episodes: int) -> tuple[float, float]:
                 break
     total = time.perf_counter() - start
     env.close()
-    return steps / step_time, steps / total
+    return steps / step_time, steps / total, reset_time / n_episodes
 
 
 def bench_vector(num_envs: int, mode: str = "vector_entry_point", **kwargs) -> tuple[float, float]:
@@ -131,11 +135,12 @@ def throughput(quick: bool) -> None:
           f"(os.cpu_count() = {os.cpu_count()})")
     reacher = bench_reacher(5000 if quick else 20000)
     window = bench_single_window(4 if quick else 16)
-    episode_rate, with_resets = bench_single_episodes(1 if quick else 3)
+    episode_rate, with_resets, reset_single_s = bench_single_episodes(1 if quick else 3)
     rows = [("Reacher-v5 (gym.make, MuJoCo)", reacher, "env steps/s", ""),
             (f"{ENV_ID} single env step(), gym.make", window, "env steps/s", "window"),
             (f"{ENV_ID} single env step(), whole episodes", episode_rate, "env steps/s", ""),
-            (f"{ENV_ID} single env, whole episodes + reset", with_resets, "env steps/s", "")]
+            (f"{ENV_ID} single env, whole episodes + reset", with_resets, "env steps/s",
+             f"reset {reset_single_s * 1e3:.0f} ms")]
     vec = {}
     for n in (1, 16, 256):
         vec[n], reset_s = bench_vector(n)

@@ -221,3 +221,26 @@ def test_compiled_contact_substeps_equal_the_python_loop(name, dt):
     np.testing.assert_allclose(fast.history["q"], slow.history["q"], rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.history["tau"], slow.history["tau"], rtol=0, atol=1e-9)
     assert fast.metrics["capture_time_s"] == slow.metrics["capture_time_s"]
+
+
+def test_target_kinematics_scalar_paths():
+    """The per-step target helpers (scalar math) against their matrix definitions: handle point
+    com + R(theta) offset and point velocity v + omega E (point - com) to 1e-15; coast(h) is
+    advance(h) with no force, bitwise (the force-free exact update)."""
+    from flexcapture_env.model.equations import E, rotation
+
+    cfg = load_config("three_link").target
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        body = TargetBody(cfg, rng.normal(0.0, 1.0, 3), rng.normal(0.0, 0.1, 3))
+        offset = np.asarray(cfg.handle_offset_m, float)
+        np.testing.assert_allclose(body.handle_point(), body.pose[:2] + rotation(body.pose[2]) @ offset,
+                                   rtol=0, atol=1e-15)
+        point = rng.normal(0.0, 1.0, 2)
+        np.testing.assert_allclose(body.point_velocity(point),
+                                   body.velocity[:2] + body.velocity[2] * (E @ (point - body.pose[:2])),
+                                   rtol=0, atol=1e-15)
+        other = TargetBody(cfg, body.pose.copy(), body.velocity.copy())
+        body.coast(0.005)
+        other.advance(np.zeros(2), other.com, 0.005)
+        assert np.array_equal(body.pose, other.pose) and np.array_equal(body.velocity, other.velocity)

@@ -223,6 +223,43 @@ def test_observation_layout_is_documented():
     assert 1.0 < np.hypot(*obs[sl["hand_to_capture"]]) < 5.0  # ~0.29 m over the 0.1 m scale
 
 
+def test_compiled_reward_equals_the_documented_formulas():
+    """``RewardFunction.evaluate`` (one compiled pass) against the table of ``rewards``'s docstring
+    written out in numpy, on random inputs of 50 robots with non-default weights and scales:
+    bitwise equal (the same IEEE operations in the same order), and the total is the sum of the
+    terms in TERMS order."""
+    rng = np.random.default_rng(0)
+    typical = np.array([0.01, 1e-3, 1e-3, 1e-3, 1e-3, 1.0, 100.0, 1e-3, 0.5, 1.0, 1.0, 1.0])
+    x = np.abs(rng.standard_normal((50, len(INPUTS)))) * typical
+    rf = RewardFunction({"base_attitude": 3.0, "impact_over": 2.0}, 0.01, 200.0, {"base_attitude": 2e-3})
+    terms, total = rf.evaluate(x)
+    w, dt, ref, c = rf.weights, rf.dt, rf.scales, COL
+
+    def sat(u):
+        return (u * u) / (1.0 + u * u)
+
+    rate = np.sqrt((x[:, c["base_speed"]] / ref["base_velocity"]) ** 2 + (x[:, c["base_rate"]] / ref["base_rate"]) ** 2)
+    over = np.minimum(np.maximum((x[:, c["step_force_N"]] - 50.0) / (200.0 - 50.0), 0.0), 1.0)
+    expected = {
+        "progress": w["progress"] * x[:, c["progress"]],
+        "base_attitude": -w["base_attitude"] * dt * sat(x[:, c["base_attitude_dev"]] / ref["base_attitude"]),
+        "base_position": -w["base_position"] * dt * sat(x[:, c["base_position_dev"]] / ref["base_position"]),
+        "base_rate": -w["base_rate"] * dt * sat(rate),
+        "impact_peak": -w["impact_peak"] * x[:, c["peak_rise_N"]] / 200.0,
+        "impact_over": -w["impact_over"] * over,
+        "vibration": -w["vibration"] * dt * sat(x[:, c["strain_energy_J"]] / 1e-3),
+        "effort": -w["effort"] * dt * x[:, c["effort"]],
+        "capture": w["capture"] * x[:, c["captured"]],
+        "success": w["success"] * x[:, c["succeeded"]],
+        "failure": -w["failure"] * x[:, c["failed"]],
+    }
+    assert tuple(terms) == TERMS
+    for name in TERMS:
+        assert np.array_equal(terms[name], expected[name]), name
+    assert np.array_equal(total, RewardFunction.total(terms))
+    assert 0.0 < over.mean() < 1.0  # the clipped force term is exercised on both sides
+
+
 def test_observation_scales_set_the_entries_and_the_base_costs():
     """observation_scales divides the raw quantity by the given scale, and the reward's base
     cost takes the same reference: with the registered 2e-3 rad an attitude deviation of 1e-3 rad

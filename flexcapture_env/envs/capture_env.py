@@ -347,7 +347,10 @@ class CaptureTask:
             _safe_strain(w)
         a = np.minimum(np.maximum(action, -1.0), 1.0) if self.options.action_mode == "residual" \
             else self.tau_applied / self.limit
-        row[COL["effort"]] = float(np.mean(a * a))
+        sq = 0.0
+        for value in a:  # mean(a^2): numpy's small-array summation order, without its overhead
+            sq += value * value
+        row[COL["effort"]] = float(sq) / a.size
         row[COL["captured"]] = float(grasped and not self.was_grasped)
         self.was_grasped = grasped
         row[COL["succeeded"]] = float(m.phase == Phase.DONE)
@@ -579,8 +582,8 @@ class FlexCaptureEnv(gym.Env):
         a = self.task.check_action(action)
         task = self.task
         task.step(a, self._reward_row[0])
-        terms = self.reward_function.terms(self._reward_row)
-        reward = float(RewardFunction.total(terms)[0])
+        terms, total = self.reward_function.evaluate(self._reward_row)
+        reward = float(total[0])
         obs = self._observe()
         info = {"t": task.mission.t, "phase": Phase(task.mission.phase).name, "tau_baseline": task.last_tau_baseline.copy(),
                 "tau_applied": task.tau_applied.copy(), "reward_terms": {k: float(v[0]) for k, v in terms.items()},

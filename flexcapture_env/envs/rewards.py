@@ -49,6 +49,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
+from numba import njit
 
 from flexcapture_env.envs.observation import resolve_scales
 
@@ -112,13 +113,46 @@ def resolve_weights(weights: Mapping[str, float] | None) -> dict[str, float]:
     return out
 
 
-def _sat(x: np.ndarray) -> np.ndarray:
-    x2 = x * x
-    return x2 / (1.0 + x2)
+# input columns and term positions as compile-time constants of ``_evaluate``
+_PROGRESS, _ATT, _POS, _SPEED, _RATE, _PEAK, _STEP_F, _STRAIN, _EFFORT, _CAPTURED, _SUCCEEDED, _FAILED = (
+    COL[name] for name in INPUTS)
+(_T_PROGRESS, _T_ATT, _T_POS, _T_RATE, _T_PEAK, _T_OVER, _T_VIB, _T_EFFORT, _T_CAPTURE, _T_SUCCESS,
+ _T_FAILURE) = range(len(TERMS))
+
+
+@njit(cache=True)
+def _evaluate(x, w, dt, ref_att, ref_pos, ref_vel, ref_rate, f_threshold, f_max, out, total):
+    """Fill ``out`` (N, len(TERMS)) with the weighted terms of the module docstring's table and
+    ``total`` (N,) with their sum in TERMS order, one row per robot (``x``: (N, len(INPUTS)))."""
+    for i in range(x.shape[0]):
+        row = x[i]
+        a = row[_ATT] / ref_att
+        p = row[_POS] / ref_pos
+        v = row[_SPEED] / ref_vel
+        r = row[_RATE] / ref_rate
+        br = np.sqrt(v * v + r * r)
+        e = row[_STRAIN] / VIBRATION_REF_J
+        over = min(max((row[_STEP_F] - f_threshold) / (f_max - f_threshold), 0.0), 1.0)
+        out[i, _T_PROGRESS] = w[_T_PROGRESS] * row[_PROGRESS]
+        out[i, _T_ATT] = -w[_T_ATT] * dt * (a * a / (1.0 + a * a))
+        out[i, _T_POS] = -w[_T_POS] * dt * (p * p / (1.0 + p * p))
+        out[i, _T_RATE] = -w[_T_RATE] * dt * (br * br / (1.0 + br * br))
+        out[i, _T_PEAK] = -w[_T_PEAK] * row[_PEAK] / f_max
+        out[i, _T_OVER] = -w[_T_OVER] * over
+        out[i, _T_VIB] = -w[_T_VIB] * dt * (e * e / (1.0 + e * e))
+        out[i, _T_EFFORT] = -w[_T_EFFORT] * dt * row[_EFFORT]
+        out[i, _T_CAPTURE] = w[_T_CAPTURE] * row[_CAPTURED]
+        out[i, _T_SUCCESS] = w[_T_SUCCESS] * row[_SUCCEEDED]
+        out[i, _T_FAILURE] = -w[_T_FAILURE] * row[_FAILED]
+        acc = 0.0
+        for k in range(out.shape[1]):
+            acc = acc + out[i, k]
+        total[i] = acc
 
 
 class RewardFunction:
-    """Vectorised reward: ``terms(inputs)`` for an (N, len(INPUTS)) array -> dict of (N,) arrays."""
+    """Vectorised reward: ``evaluate(inputs)`` for an (N, len(INPUTS)) array -> (dict of (N,)
+    arrays, (N,) totals); one compiled pass (``_evaluate``) for every robot."""
 
     def __init__(self, weights: Mapping[str, float] | None, control_period_s: float, max_contact_force_N: float,
                  scales: Mapping[str, float] | None = None):
@@ -127,31 +161,24 @@ class RewardFunction:
         self.dt = float(control_period_s)
         self.f_max = float(max_contact_force_N)
         self.f_threshold = IMPACT_THRESHOLD_FRACTION * self.f_max
+        self._w = np.array([self.weights[name] for name in TERMS])
+
+    def evaluate(self, x: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """(terms, total): each term's (N,) array (views of one block) and their sum."""
+        x = np.ascontiguousarray(x, dtype=float)
+        out = np.empty((x.shape[0], len(TERMS)))
+        total = np.empty(x.shape[0])
+        ref = self.scales
+        _evaluate(x, self._w, self.dt, ref["base_attitude"], ref["base_position"], ref["base_velocity"],
+                  ref["base_rate"], self.f_threshold, self.f_max, out, total)
+        return {name: out[:, i] for i, name in enumerate(TERMS)}, total
 
     def terms(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        w, dt, ref = self.weights, self.dt, self.scales
-        c = COL
-        base_rate = np.sqrt((x[:, c["base_speed"]] / ref["base_velocity"]) ** 2
-                            + (x[:, c["base_rate"]] / ref["base_rate"]) ** 2)
-        over = np.minimum(np.maximum((x[:, c["step_force_N"]] - self.f_threshold) / (self.f_max - self.f_threshold),
-                                     0.0), 1.0)
-        return {
-            "progress": w["progress"] * x[:, c["progress"]],
-            "base_attitude": -w["base_attitude"] * dt * _sat(x[:, c["base_attitude_dev"]] / ref["base_attitude"]),
-            "base_position": -w["base_position"] * dt * _sat(x[:, c["base_position_dev"]] / ref["base_position"]),
-            "base_rate": -w["base_rate"] * dt * _sat(base_rate),
-            "impact_peak": -w["impact_peak"] * x[:, c["peak_rise_N"]] / self.f_max,
-            "impact_over": -w["impact_over"] * over,
-            "vibration": -w["vibration"] * dt * _sat(x[:, c["strain_energy_J"]] / VIBRATION_REF_J),
-            "effort": -w["effort"] * dt * x[:, c["effort"]],
-            "capture": w["capture"] * x[:, c["captured"]],
-            "success": w["success"] * x[:, c["succeeded"]],
-            "failure": -w["failure"] * x[:, c["failed"]],
-        }
+        return self.evaluate(x)[0]
 
     @staticmethod
     def total(terms: Mapping[str, np.ndarray]) -> np.ndarray:
-        """Sum of the terms, in the order of :data:`TERMS` (so single and vector envs agree bitwise)."""
+        """Sum of the terms, in the order of :data:`TERMS` (what ``evaluate`` returns as total)."""
         out = np.zeros_like(terms[TERMS[0]])
         for name in TERMS:
             out = out + terms[name]

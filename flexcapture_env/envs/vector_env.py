@@ -327,8 +327,7 @@ class FlexCaptureVectorEnv(VectorEnv):
             return np.concatenate([r[key] for r in results])
 
         inputs = cat("inputs")
-        terms = self.reward_function.terms(inputs)
-        rewards = RewardFunction.total(terms)
+        terms, rewards = self.reward_function.evaluate(inputs)
         obs = self._scale(cat("raw"), cat("noise"))
         terminated, truncated = cat("terminated"), cat("truncated")
         every = np.ones(self.num_envs, dtype=bool)

@@ -8,12 +8,13 @@ pair's total momentum across a contact.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from flexcapture_env.config import TargetConfig
-from flexcapture_env.model.equations import E, rotation
+from flexcapture_env.model.equations import rotation
 
 
 @dataclass
@@ -41,10 +42,16 @@ class TargetBody:
         return self.pose[:2].copy()
 
     def handle_point(self) -> np.ndarray:
-        return self.pose[:2] + rotation(self.pose[2]) @ np.asarray(self.config.handle_offset_m, float)
+        """The handle's position (x, y) [m]: com + R(theta) handle_offset (scalar math: every step)."""
+        x, y, theta = self.pose
+        ox, oy = self.config.handle_offset_m
+        c, s = math.cos(theta), math.sin(theta)
+        return np.array([x + (c * ox - s * oy), y + (s * ox + c * oy)])
 
     def point_velocity(self, point: np.ndarray) -> np.ndarray:
-        return self.velocity[:2] + self.velocity[2] * (E @ (np.asarray(point) - self.pose[:2]))
+        """Velocity (x, y) [m/s] of the body point at ``point``: v + omega E (point - com)."""
+        vx, vy, omega = self.velocity
+        return np.array([vx - omega * (point[1] - self.pose[1]), vy + omega * (point[0] - self.pose[0])])
 
     def momentum(self) -> np.ndarray:
         """(p_x, p_y, L_z about the inertial origin); zero when anchored."""
@@ -59,6 +66,12 @@ class TargetBody:
             return 0.0
         m, I = self.config.mass_kg, self.config.inertia_kgm2
         return 0.5 * m * float(self.velocity[:2] @ self.velocity[:2]) + 0.5 * I * self.velocity[2] ** 2
+
+    def coast(self, h: float) -> None:
+        """Free flight for ``h`` seconds: ``advance`` with no force (the same update, exactly)."""
+        if self.anchored:
+            return
+        self.pose = self.pose + h * self.velocity
 
     def advance(self, force: np.ndarray, point: np.ndarray, h: float) -> None:
         """Apply ``force`` [N] at ``point`` [m] for ``h`` seconds (held constant)."""

@@ -15,8 +15,9 @@ def as_finite_vector(value, n: int, name: str) -> np.ndarray:
         if arr.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},), got {arr.shape}")
     # a finite sum proves every entry finite (NaN and inf propagate); only an overflowing sum of
-    # huge finite entries needs the element-wise check
-    total = float(np.add.reduce(arr))
+    # huge finite entries needs the element-wise check (the sum of the Python floats: a third of
+    # np.add.reduce's call overhead on these short vectors)
+    total = sum(arr.tolist())
     if not math.isfinite(total) and not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} contains NaN or infinity: {arr}")
     return arr

@@ -197,7 +197,13 @@ class JointSpline:
             bc = ((1, chord), (1, chord))
         else:
             bc = "not-a-knot"
-        object.__setattr__(self, "_spline", scipy.interpolate.CubicSpline(s, values, axis=0, bc_type=bc))
+        spline = scipy.interpolate.CubicSpline(s, values, axis=0, bc_type=bc)
+        object.__setattr__(self, "_spline", spline)
+        # the scalar path's copies: breakpoints and coefficients as Python floats
+        # (scipy's attribute access goes through its array-API layer, ~20 us per read)
+        object.__setattr__(self, "_breaks", tuple(float(v) for v in spline.x))
+        object.__setattr__(self, "_coefficient_lists",
+                           [np.asarray(spline.c[:, i, :], dtype=float).tolist() for i in range(s.size - 1)])
 
     @property
     def n_joints(self) -> int:
@@ -216,14 +222,16 @@ class JointSpline:
         if isinstance(t, (float, int)):  # one time: the scalar path, the spline's cubic by hand
             s, ds, dds = cycloidal_scalar(t / T)
             sd, sdd = ds / T, dds / T**2
-            x, c = self._spline.x, self._spline.c  # c: (4, K - 1, n_joints), descending powers
+            x = self._breaks  # coefficients: (K - 1) x 4 x n_joints lists, descending powers
             i = min(max(bisect.bisect_right(x, s) - 1, 0), len(x) - 2)
             u = s - x[i]
-            c0, c1, c2, c3 = c[0, i], c[1, i], c[2, i], c[3, i]
-            th = ((c0 * u + c1) * u + c2) * u + c3
-            d1 = (3.0 * c0 * u + 2.0 * c1) * u + c2
-            d2 = 6.0 * c0 * u + 2.0 * c1
-            return th, d1 * sd, d2 * (sd * sd) + d1 * sdd
+            th, v, a = [], [], []
+            for c0, c1, c2, c3 in zip(*self._coefficient_lists[i]):  # per joint, Python floats
+                d1 = (3.0 * c0 * u + 2.0 * c1) * u + c2
+                th.append(((c0 * u + c1) * u + c2) * u + c3)
+                v.append(d1 * sd)
+                a.append((6.0 * c0 * u + 2.0 * c1) * (sd * sd) + d1 * sdd)
+            return np.array(th), np.array(v), np.array(a)
         s, ds, dds = cycloidal(np.asarray(t, dtype=float) / T)
         sd, sdd = ds / T, dds / T**2
         th, d1, d2 = self.of_path(s), self.of_path(s, 1), self.of_path(s, 2)

@@ -27,6 +27,7 @@ J_t^T p_t), which conserves linear and angular momentum exactly. A contact force
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -180,13 +181,13 @@ class CaptureWorld:
             closing = max(cs.penetration_rate_m_s, 0.0)
             if cs.gap_m > 2.0 * rel_speed * remaining + CONTACT_MARGIN_M:
                 self.state = self.stepper.advance(self.state, Q, self.t, self.dt, n_steps - k)
-                self.target.advance(np.zeros(2), self.target.com, remaining)
+                self.target.coast(remaining)
                 self.t += remaining
                 self._check_escape()
                 return
             if cs.gap_m > 2.0 * max(closing, rel_speed) * self.dt + CONTACT_MARGIN_M:
                 self.state = self.stepper.advance(self.state, Q, self.t, self.dt, 1)
-                self.target.advance(np.zeros(2), self.target.com, self.dt)
+                self.target.coast(self.dt)
             else:
                 self._contact_step(Q, cs, pose, J)
             self.t += self.dt
@@ -194,7 +195,8 @@ class CaptureWorld:
 
     def _relative_speed(self, hand_velocity: np.ndarray) -> float:
         """|hand velocity - handle velocity| [m/s]."""
-        return float(np.hypot(*(hand_velocity[:2] - self.target.point_velocity(self.target.handle_point()))))
+        handle_velocity = self.target.point_velocity(self.target.handle_point())
+        return math.hypot(hand_velocity[0] - handle_velocity[0], hand_velocity[1] - handle_velocity[1])
 
     @property
     def n_contact_substeps(self) -> int:
@@ -376,9 +378,11 @@ class CaptureWorld:
     def _check_escape(self) -> None:
         if self.grasped or self.done:
             return
-        q = self.q  # joint 1 sits on the rigid base
-        joint1 = q[:2] + rotation(q[2]) @ self.robot.params.joint1_mount_m
-        distance = float(np.hypot(*(self.target.handle_point() - joint1)))
+        q = self.q  # joint 1 sits on the rigid base: q_b + R(theta0) mount
+        mx, my = self.robot.params.joint1_mount_m
+        c, s = math.cos(q[2]), math.sin(q[2])
+        handle = self.target.handle_point()
+        distance = math.hypot(handle[0] - (q[0] + (c * mx - s * my)), handle[1] - (q[1] + (s * mx + c * my)))
         if distance > self.reach_m + self.capture_cfg.escape_margin_m:
             self.record.failure = (f"target escaped: handle {distance:.3f} m from joint 1, beyond the reach "
                                    f"{self.reach_m:.3f} m + {self.capture_cfg.escape_margin_m:g} m at t = {self.t:.3f} s")
