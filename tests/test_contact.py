@@ -244,3 +244,30 @@ def test_target_kinematics_scalar_paths():
         body.coast(0.005)
         other.advance(np.zeros(2), other.com, 0.005)
         assert np.array_equal(body.pose, other.pose) and np.array_equal(body.velocity, other.velocity)
+
+
+def test_scalar_contact_evaluation_equals_the_vector_form():
+    """``evaluate_contact`` (scalar, per step) against the module doc's vector formulas with E
+    (``_evaluate_contact_vectors``), in and out of contact, with friction and spin: 1e-12 of the
+    force and 1e-15 m of the geometry."""
+    from flexcapture_env.model.contact import _evaluate_contact_vectors
+
+    cfg = dataclasses.replace(load_config("three_link").contact, friction_coefficient=0.3)
+    rng = np.random.default_rng(5)
+    active = 0
+    for _ in range(200):
+        handle = rng.normal(0.0, 1.0, 2)
+        direction = rng.normal(0.0, 1.0, 2)
+        gap = rng.uniform(-2e-3, 2e-3)
+        hand = handle + (cfg.gripper_radius_m + 0.01 + gap) * direction / np.linalg.norm(direction)
+        args = (cfg, 0.01, hand, rng.normal(0, 0.05, 2), float(rng.normal(0, 0.1)), handle,
+                handle + rng.normal(0, 0.3, 2), rng.normal(0, 0.05, 2), float(rng.normal(0, 0.1)))
+        a, b = evaluate_contact(*args), _evaluate_contact_vectors(*args)
+        active += a.active
+        assert a.active == b.active and a.gap_m == pytest.approx(b.gap_m, abs=1e-15)
+        for u, v in ((a.normal, b.normal), (a.point, b.point)):
+            np.testing.assert_allclose(u, v, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(a.force_on_hand_N, b.force_on_hand_N, rtol=1e-12, atol=1e-12)
+        assert a.penetration_rate_m_s == pytest.approx(b.penetration_rate_m_s, rel=1e-12, abs=1e-15)
+        assert a.slip_speed_m_s == pytest.approx(b.slip_speed_m_s, rel=1e-12, abs=1e-15)
+    assert 50 < active < 150  # both sides of the contact are exercised

@@ -23,6 +23,7 @@ so the pair is internal: it changes neither total linear nor total angular momen
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -82,7 +83,37 @@ def evaluate_contact(
     target_vel: np.ndarray,
     target_rate: float,
 ) -> ContactState:
-    """Contact force on the hand for the given hand and target motion (module doc)."""
+    """Contact force on the hand for the given hand and target motion (module doc).
+
+    Scalar math (it runs at least once per control step); E v = (-v_y, v_x)."""
+    ex, ey = float(hand_pos[0]), float(hand_pos[1])
+    hx, hy = float(handle_pos[0]), float(handle_pos[1])
+    rel_x, rel_y = ex - hx, ey - hy
+    dist = math.hypot(rel_x, rel_y)
+    gap = dist - cfg.gripper_radius_m - handle_radius_m
+    nx, ny = (rel_x / dist, rel_y / dist) if dist > 0 else (1.0, 0.0)
+    reach = handle_radius_m + 0.5 * gap
+    px, py = hx + reach * nx, hy + reach * ny
+    w_e, w_t = float(hand_rate), float(target_rate)
+    v_rel_x = (hand_vel[0] - w_e * (py - ey)) - (target_vel[0] - w_t * (py - target_com[1]))
+    v_rel_y = (hand_vel[1] + w_e * (px - ex)) - (target_vel[1] + w_t * (px - target_com[0]))
+    v_n = v_rel_x * nx + v_rel_y * ny
+    delta_rate = -v_n
+    Fn = hunt_crossley_normal_force(-gap, delta_rate, cfg)
+    vt_x, vt_y = v_rel_x - v_n * nx, v_rel_y - v_n * ny
+    slip = math.hypot(vt_x, vt_y)
+    fx, fy = Fn * nx, Fn * ny
+    if Fn > 0 and slip > 0 and cfg.friction_coefficient > 0:
+        scale = cfg.friction_coefficient * Fn * math.tanh(slip / cfg.friction_regularisation_m_s) / slip
+        fx, fy = fx - scale * vt_x, fy - scale * vt_y
+    return ContactState(gap, np.array([nx, ny]), np.array([px, py]), np.array([fx, fy]), Fn, float(delta_rate),
+                        slip)
+
+
+def _evaluate_contact_vectors(cfg: ContactConfig, handle_radius_m: float, hand_pos, hand_vel, hand_rate: float,
+                              handle_pos, target_com, target_vel, target_rate: float) -> ContactState:
+    """The vector form of :func:`evaluate_contact` (the module doc's formulas with E), kept as
+    the reference the scalar path is tested against."""
     rel = hand_pos - handle_pos
     dist = float(np.hypot(*rel))
     gap = dist - cfg.gripper_radius_m - handle_radius_m
