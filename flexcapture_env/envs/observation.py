@@ -50,6 +50,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flexcapture_env.model.validation import overridden_numbers
+
 #: Scale of each physical entry (the observation is quantity / scale), see the module docstring.
 SCALES: dict[str, float] = {
     "base_position": 0.01,
@@ -70,22 +72,10 @@ SCALES: dict[str, float] = {
 def resolve_scales(scales: Mapping[str, float] | None) -> dict[str, float]:
     """:data:`SCALES` updated by ``scales`` (the ``observation_scales`` kwarg); ValueError naming the
     valid entries for an unknown key, or for a scale that is not a positive finite number."""
-    out = dict(SCALES)
-    if scales is None:
-        return out
-    if not isinstance(scales, Mapping):
-        raise ValueError(f"observation_scales must be a dict of entry -> scale, got {type(scales).__name__}")
-    for key, value in scales.items():
-        if key not in out:
-            raise ValueError(f"observation_scales: unknown entry {key!r}; scaled entries: {', '.join(SCALES)}")
-        try:
-            v = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"observation_scales[{key!r}] must be a number, got {value!r}") from None
-        if not (np.isfinite(v) and v > 0):
-            raise ValueError(f"observation_scales[{key!r}] must be finite and > 0, got {value!r}")
-        out[key] = v
-    return out
+    return overridden_numbers(SCALES, scales, kwarg="observation_scales", item="entry", value="scale",
+                              valid="scaled entries", positive=True)
+
+
 #: Observations are clipped to +-OBS_BOUND (the Box bounds): reached only by a diverging state.
 OBS_BOUND = 1.0e4
 #: Entries that are flags or fractions: neither scaled nor noisy.

@@ -52,6 +52,7 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.envs.observation import resolve_scales
+from flexcapture_env.model.validation import overridden_numbers
 
 #: term -> default weight (see the module docstring).
 DEFAULT_WEIGHTS: dict[str, float] = {
@@ -94,23 +95,8 @@ COL = {name: i for i, name in enumerate(INPUTS)}
 def resolve_weights(weights: Mapping[str, float] | None) -> dict[str, float]:
     """The defaults updated by ``weights``; ValueError naming the valid terms for an unknown key,
     or for a negative / non-finite weight."""
-    out = dict(DEFAULT_WEIGHTS)
-    if weights is None:
-        return out
-    if not isinstance(weights, Mapping):
-        raise ValueError(f"reward_weights must be a dict of term -> weight, got {type(weights).__name__}")
-    for key, value in weights.items():
-        if key not in out:
-            raise ValueError(f"reward_weights: unknown term {key!r}; valid terms: {', '.join(TERMS)}")
-        try:
-            w = float(value)
-        except (TypeError, ValueError):
-            raise ValueError(f"reward_weights[{key!r}] must be a number, got {value!r}") from None
-        if not np.isfinite(w) or w < 0:
-            raise ValueError(f"reward_weights[{key!r}] must be finite and >= 0 (the sign is fixed by the term), "
-                             f"got {value!r}")
-        out[key] = w
-    return out
+    return overridden_numbers(DEFAULT_WEIGHTS, weights, kwarg="reward_weights", item="term", value="weight",
+                              valid="valid terms", positive=False, note=" (the sign is fixed by the term)")
 
 
 # input columns and term positions as compile-time constants of ``_evaluate``
