@@ -31,6 +31,11 @@ baseline_torque       n      the baseline controller's torque for this state ove
                              actuator limit, tau_baseline / limit [-]                    limit
 ====================  =====  ==========================================================  ==========
 
+The scales are :data:`SCALES` unless the env's ``observation_scales`` kwarg overrides some:
+``FlexCapture-v0`` is registered with base_attitude 2e-3 rad and base_rate 5e-3 rad/s, the
+excursions of its own baseline (at the shared 0.05 its base attitude read 0.01 .. 0.05, the
+level of the sensor noise; ``flexcapture_env.registration``).
+
 Size: 19 + 5 n (34 for ``three_link``, 29 for ``paper_2link``). The tip-deflection entries
 are the tip node's transverse coordinate of each link's floating frame (``robot.tip_indices``).
 
