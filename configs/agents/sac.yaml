@@ -11,14 +11,17 @@
 # entries (contact force, grasp flag) would be blown up by running statistics: no VecNormalize.
 #
 # Reward: the env's default weights (flexcapture_env.envs.rewards). Over a zero-residual
-# three_link episode the impact_peak term sums to about -0.015 and base_attitude to about -5e-5
+# three_link episode the impact_peak term sums to about -0.016 and base_attitude to about -0.1
 # (against +10 for capture + success), so they barely shape the policy. The README's result
 # aims the residual at impact force and base attitude through the command line (evaluate and
 # compare then use the same weights for every controller, the run's env kwargs):
 #   --params learning_rate:0.0001 gamma:0.98 --env-kwargs "residual_scale:0.05"
-#   "reward_weights:{impact_peak: 50.0, base_attitude: 1000.0, effort: 2.0}"
-# A small residual (0.05 of the torque limit) with an effort weight keeps the policy near the
-# baseline; with residual_scale 0.2, or an attitude weight of 3000, training lost the captures.
+#   "reward_weights:{impact_peak: 250.0, base_attitude: 5.0, effort: 2.0}"
+# (with FlexCapture-v0's registered observation_scales the attitude reference is 2 mrad; the
+# baseline's episode then costs about -4 in impact_peak and -4.7 in base_attitude). A small
+# residual (0.05 of the torque limit) with an effort weight keeps the policy near the baseline;
+# with residual_scale 0.2, or an attitude weight of 3000 at the old 0.05 rad scale, training
+# lost the captures.
 
 FlexCapture-v0:
   n_timesteps: !!float 1e5
