@@ -16,9 +16,9 @@
 # aims the residual at impact force and base attitude through the command line (evaluate and
 # compare then use the same weights for every controller, the run's env kwargs):
 #   --params learning_rate:0.0001 gamma:0.98 --env-kwargs "residual_scale:0.05"
-#   "reward_weights:{impact_peak: 250.0, base_attitude: 5.0, effort: 2.0}"
+#   "reward_weights:{impact_peak: 250.0, base_attitude: 12.0, effort: 2.0}"
 # (with FlexCapture-v0's registered observation_scales the attitude reference is 2 mrad; the
-# baseline's episode then costs about -4 in impact_peak and -4.7 in base_attitude). A small
+# baseline's episode then costs about -4 in impact_peak and -11 in base_attitude). A small
 # residual (0.05 of the torque limit) with an effort weight keeps the policy near the baseline;
 # with residual_scale 0.2, or an attitude weight of 3000 at the old 0.05 rad scale, training
 # lost the captures.
