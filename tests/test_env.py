@@ -273,7 +273,7 @@ def test_observation_scales_set_the_entries_and_the_base_costs():
     x = np.zeros((1, len(INPUTS)))
     x[0, COL["base_attitude_dev"]] = 1e-3
     for scales, s in (({"base_attitude": 2e-3}, 0.25 / 1.25), (None, 4e-4 / (1 + 4e-4))):
-        terms = RewardFunction({"base_attitude": 1.0}, 0.01, 200.0, scales).terms(x)
+        terms = RewardFunction({"base_attitude": 1.0}, 0.01, 200.0, scales).evaluate(x)[0]
         assert terms["base_attitude"][0] == pytest.approx(-0.01 * s, rel=1e-12)
     env = gym.make("flexcapture_env:FlexCapture-v0")
     assert env.unwrapped.reward_function.scales["base_attitude"] == 2e-3

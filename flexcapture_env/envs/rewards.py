@@ -159,9 +159,6 @@ class RewardFunction:
                   ref["base_rate"], self.f_threshold, self.f_max, out, total)
         return {name: out[:, i] for i, name in enumerate(TERMS)}, total
 
-    def terms(self, x: np.ndarray) -> dict[str, np.ndarray]:
-        return self.evaluate(x)[0]
-
     @staticmethod
     def total(terms: Mapping[str, np.ndarray]) -> np.ndarray:
         """Sum of the terms, in the order of :data:`TERMS` (what ``evaluate`` returns as total)."""
