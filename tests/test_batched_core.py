@@ -1,0 +1,149 @@
+"""The batched core's compiled pieces against their readable twins.
+
+Known answers: the readable controllers (``ComputedTorqueController``, ``CaptureController``,
+``StabilizationController``) and the planner's scalar reference paths (``JointSpline.evaluate``,
+``CartesianTrigSpline.evaluate`` for one float time) evaluate the same equations; each compiled
+twin must agree with them to round-off. The tolerance, 1e-10 of each quantity's scale, leaves
+room for the different factorisations (LAPACK's Cholesky and LU against the kernel's LU, an
+analytic 2x2 solve against LAPACK's) on matrices whose condition numbers are ~1e3-1e4.
+"""
+from __future__ import annotations
+
+import functools
+
+import numpy as np
+import pytest
+
+from flexcapture_env import FlexibleSpaceRobot, load_config
+from flexcapture_env.control import CaptureController, ComputedTorqueController, StabilizationController
+from flexcapture_env.control import _laws_kernel as laws
+from flexcapture_env.control.capture import SINGULAR_CONDITION
+from flexcapture_env.mission import CaptureMission
+from flexcapture_env.planning import _reference_kernel as refk
+
+CONFIGS = ("three_link", "paper_2link")
+REL_TOL = 1e-10
+#: seeded random states about the start configuration: joint spread [rad], link deflection [m],
+#: rates [rad/s, m/s], hand force [N]
+N_STATES = 6
+ANGLE_SPREAD_RAD, DEFLECTION_M, RATE, FORCE_N = 0.1, 1e-3, 0.2, 3.0
+
+
+@functools.lru_cache(maxsize=None)
+def mission(name: str) -> CaptureMission:
+    return CaptureMission(load_config(name))
+
+
+def _indices(robot: FlexibleSpaceRobot):
+    return tuple(np.ascontiguousarray(np.arange(robot.n_dof)[s], dtype=np.int64)
+                 for s in (robot.joint_slice, robot.base_slice, robot.flex_slice))
+
+
+def _states(robot: FlexibleSpaceRobot, seed: int):
+    rng = np.random.default_rng(seed)
+    q0, _ = robot.zero_state()
+    for _ in range(N_STATES):
+        q = q0 + ANGLE_SPREAD_RAD * rng.standard_normal(robot.n_dof)
+        q[robot.flex_slice] = DEFLECTION_M * rng.standard_normal(robot.n_dof - robot.flex_slice.start)
+        qd = RATE * rng.standard_normal(robot.n_dof)
+        yield q, qd, FORCE_N * rng.standard_normal(2)
+
+
+def assert_close(label: str, compiled: np.ndarray, reference: np.ndarray) -> None:
+    bound = REL_TOL * max(float(np.max(np.abs(reference))), 1.0)
+    err = float(np.max(np.abs(np.asarray(compiled) - np.asarray(reference))))
+    assert err <= bound, f"{label}: |compiled - readable| = {err:.3e} > {bound:.3e}"
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_reference_kernels_match_the_planner(name: str) -> None:
+    """Joint and hand references at times before, inside and after the plan, at the knots."""
+    m = mission(name)
+    plan = m.plan
+    T = plan.duration_s
+    breaks, coefficients = refk.spline_arrays(plan.joint_spline)
+    nj = m.plant.n_joints
+    th, v, a = np.empty(nj), np.empty(nj), np.empty(nj)
+    p, pv, pa = np.empty(2), np.empty(2), np.empty(2)
+    cart = plan.cartesian
+    knot_times = [float(x) for x in plan.knot_times]
+    for t in [-0.1, 0.0, 0.013, 0.37 * T, 0.5 * T, 0.999 * T, T, T + 0.2, *knot_times]:
+        refk.joint_reference(t, T, breaks, coefficients, th, v, a)
+        for label, got, want in zip(("theta_d", "theta_d_dot", "theta_d_ddot"), (th, v, a),
+                                    plan.joint_reference(float(t))):
+            assert_close(f"{label}(t={t})", got, want)
+        refk.cartesian_reference(t, T, cart.start_xy, cart.displacement, p, pv, pa)
+        for label, got, want in zip(("x_d", "x_d_dot", "x_d_ddot"), (p, pv, pa), plan.cartesian_reference(float(t))):
+            assert_close(f"{label}(t={t})", got, want)
+
+
+@pytest.mark.parametrize("name", CONFIGS)
+def test_compiled_laws_match_the_controllers(name: str) -> None:
+    """Tracking, capture impedance (with a hand force) and stabilisation: same torque, same
+    clipping, on seeded random states of the mission's model (and of the held model)."""
+    cfg = load_config(name)
+    control = cfg.control
+    m = mission(name)
+    model = m.model
+    joints, base, flex = _indices(model)
+    limit = np.asarray(control.torque_limit_Nm, dtype=float)
+    tracking = ComputedTorqueController.from_config(cfg, m.plan.joint_reference, model=model)
+    capture = CaptureController.from_config(cfg, m.plan.cartesian_reference, model=model)
+    held = model.with_payload(4.0, 0.3, (0.08, -0.03))
+    theta_hold = model.zero_state()[0][model.joint_slice] + 0.05
+    stabilise = StabilizationController.from_config(cfg, theta_hold, model=held)
+    T = m.plan.duration_s
+    tau = np.empty(model.n_joints)
+    for k, (q, qd, force) in enumerate(_states(model, seed=7)):
+        t = (k + 0.5) / N_STATES * T
+        th, v, a = m.plan.joint_reference(t)
+        status = laws.tracking_torque(model.fpar, model.ipar, q, qd, joints, base, flex, th, v, a,
+                                      tracking.kp, tracking.kd, limit, tau)
+        assert status == laws.OK
+        assert_close(f"tracking torque, state {k}", tau, tracking.torque(t, q, qd))
+        x_d, x_d_dot, x_d_ddot = m.plan.cartesian_reference(t)
+        status = laws.impedance_torque(model.fpar, model.ipar, model._hand_angle_row, q, qd, joints, base, flex,
+                                       x_d, x_d_dot, x_d_ddot, force, capture.inertia, capture.damping,
+                                       capture.stiffness, capture.null_damping, SINGULAR_CONDITION, limit, tau)
+        assert status == laws.OK
+        assert_close(f"impedance torque, state {k}", tau, capture.torque(t, q, qd, f_ee=force))
+        status = laws.stabilise_torque(held.fpar, held.ipar, q, qd, joints, base, flex, theta_hold,
+                                       stabilise.kp, stabilise.kd, stabilise.vibration_damping, limit, tau)
+        assert status == laws.OK
+        assert_close(f"stabilisation torque, state {k}", tau, stabilise.torque(t, q, qd))
+
+
+def test_clipping_matches_the_torque_limit() -> None:
+    """A reference far off the state saturates the tracking torque exactly at the limit."""
+    cfg = load_config("three_link")
+    m = mission("three_link")
+    model = m.model
+    joints, base, flex = _indices(model)
+    limit = np.asarray(cfg.control.torque_limit_Nm, dtype=float)
+    q, qd = model.zero_state()
+    far = q[model.joint_slice] + 2.0
+    zero = np.zeros(model.n_joints)
+    tracking = ComputedTorqueController(model, lambda t: (far, zero, zero), cfg.control.joint_kp_1_s2,
+                                        cfg.control.joint_kd_1_s, limit)
+    tau = np.empty(model.n_joints)
+    laws.tracking_torque(model.fpar, model.ipar, q, qd, joints, base, flex, far, zero, zero, tracking.kp,
+                         tracking.kd, limit, tau)
+    np.testing.assert_array_equal(tau, tracking.torque(0.0, q, qd))
+    assert np.all(np.abs(tau) == limit)
+
+
+def test_singular_hand_task_is_reported() -> None:
+    """A condition threshold below the task's own condition number reports SINGULAR_TASK, as the
+    readable law raises SingularConfigurationError beyond SINGULAR_CONDITION."""
+    m = mission("three_link")
+    model = m.model
+    joints, base, flex = _indices(model)
+    cfg = load_config("three_link")
+    capture = CaptureController.from_config(cfg, m.plan.cartesian_reference, model=model)
+    q, qd = model.zero_state()
+    tau = np.empty(model.n_joints)
+    x = m.plan.cartesian_reference(0.0)
+    args = (model.fpar, model.ipar, model._hand_angle_row, q, qd, joints, base, flex, *x, np.zeros(2),
+            capture.inertia, capture.damping, capture.stiffness, capture.null_damping)
+    assert laws.impedance_torque(*args, SINGULAR_CONDITION, capture.limit.limit_Nm, tau) == laws.OK
+    assert laws.impedance_torque(*args, 1.0, capture.limit.limit_Nm, tau) == laws.SINGULAR_TASK
