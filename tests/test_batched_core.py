@@ -147,3 +147,64 @@ def test_singular_hand_task_is_reported() -> None:
             capture.inertia, capture.damping, capture.stiffness, capture.null_damping)
     assert laws.impedance_torque(*args, SINGULAR_CONDITION, capture.limit.limit_Nm, tau) == laws.OK
     assert laws.impedance_torque(*args, 1.0, capture.limit.limit_Nm, tau) == laws.SINGULAR_TASK
+
+
+# --------------------------------------------------------------------------------------------
+# The compiled world period against CaptureWorld, over whole baseline missions
+# --------------------------------------------------------------------------------------------
+def _pack_world(world):
+    """The compiled world's arrays for a readable ``CaptureWorld`` at its start."""
+    from flexcapture_env.model._kernel import avf_workspace
+    from flexcapture_env.sim import _world_kernel as wk
+
+    robot = world.robot
+    ws = np.zeros(wk.N_WORLD)
+    ws[[wk.W_SINCE, wk.W_LAST_T, wk.W_LAST_GAP, wk.W_CAPTURE_T]] = np.nan
+    ws[wk.W_GAP] = np.inf
+    ws[wk.W_TX:wk.W_TX + 3] = world.target.pose
+    ws[wk.W_TVX:wk.W_TVX + 3] = world.target.velocity
+    q, qd, p = (np.array(a, dtype=float) for a in world.state)
+    n = robot.n_dof
+    return dict(fpar=robot.fpar.copy(), ipar=robot.ipar, D=robot.damping, free=np.ones(n, np.bool_),
+                angle_row=np.ascontiguousarray(robot._hand_angle_row),
+                mount=np.asarray(robot.params.joint1_mount_m, dtype=float),
+                reach=world.reach_m + world.capture_cfg.escape_margin_m, q=q, qd=qd, p=p,
+                con=world._contact_par, tgt=world._target_par, cap=world._capture_par, ws=ws,
+                forces=np.zeros((world.n_contact_substeps, 2)), contact=np.zeros(10),
+                work=avf_workspace(n, n))
+
+
+@pytest.mark.parametrize("name, dt", [("three_link", 0.005), ("paper_2link", 0.001)])
+def test_world_period_replays_the_readable_world(name: str, dt: float) -> None:
+    """The readable mission's torques, period by period, replayed through ``world_period``:
+    the state, target, contact force, peak force, impulse and capture time agree each period."""
+    import dataclasses
+
+    from flexcapture_env.sim import _world_kernel as wk
+    from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL
+
+    cfg = load_config(name)
+    cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=dt))
+    m = CaptureMission(cfg)
+    k = _pack_world(m.world)
+    joints = np.ascontiguousarray(np.arange(m.plant.n_dof)[m.plant.joint_slice], dtype=np.int64)
+    while not m.finished and m.t < m.time_limit_s - 1e-9:
+        tau = m.baseline_torque()
+        m.apply(tau)
+        wk.world_period(k["fpar"], k["ipar"], k["D"], k["free"], k["angle_row"], k["mount"], k["reach"], k["q"],
+                        k["qd"], k["p"], tau, joints, dt, m.n_sub, m.world.n_contact_substeps, k["con"], k["tgt"],
+                        k["cap"], k["ws"], k["forces"], k["contact"], NEWTON_TOL, NEWTON_MAX_ITER, k["work"])
+        ws, w = k["ws"], m.world
+        label = f"t = {w.t:.3f}"
+        assert ws[wk.W_T] == pytest.approx(w.t, abs=1e-12), label
+        assert bool(ws[wk.W_GRASPED]) == w.grasped, label
+        assert_close(f"q, {label}", k["q"], w.q)
+        assert_close(f"qd, {label}", k["qd"], w.qd)
+        assert_close(f"contact force, {label}", ws[wk.W_FX:wk.W_FY + 1], w.contact_force)
+        assert_close(f"target pose, {label}", ws[wk.W_TX:wk.W_TX + 3], w.target.pose)
+        assert ws[wk.W_PEAK] == pytest.approx(w.record.peak_contact_force_N, rel=REL_TOL, abs=1e-12), label
+        assert ws[wk.W_IMPULSE] == pytest.approx(w.record.impulse_Ns, rel=REL_TOL, abs=1e-12), label
+        assert (ws[wk.W_FAILURE] != 0) == (w.record.failure is not None), label
+        if w.grasped:
+            assert ws[wk.W_CAPTURE_T] == pytest.approx(w.record.capture_time_s, abs=1e-12)
+    assert m.world.grasped, "the baseline mission must reach the grasp for this test to cover it"

@@ -42,6 +42,31 @@ G_SINCE, G_LAST_T, G_LAST_GAP = range(3)
 N_CONTACT_OUT = 10
 #: closing-time tolerance [s] of the capture condition (also used by ``CaptureWorld._check_grasp``)
 CLOSING_TOLERANCE_S = 1e-12
+#: largest h_sub * omega_contact (and h_sub * c/m) the held contact force resolves: at 0.3 the
+#: contact period spans > 20 substeps, and the explicit hold stays far from instability (2).
+CONTACT_STABILITY_LIMIT = 0.3
+#: extra gap [m] below which a step is treated as possibly in contact
+CONTACT_MARGIN_M = 1e-3
+
+
+@njit(cache=True)
+def grasp_closes(timer, gap, t, cap, relative_speed):
+    """The capture condition on one state at time t [s] (``CaptureWorld._check_grasp``): updates
+    the grasp timer (envelope entry interpolated linearly in the gap between two checks) and
+    returns whether the jaws have closed with the hand-handle relative speed [m/s] in bounds."""
+    last_t, last_gap = timer[G_LAST_T], timer[G_LAST_GAP]
+    timer[G_LAST_T] = t
+    timer[G_LAST_GAP] = gap
+    envelope = cap[CAP_ENVELOPE]
+    if gap > envelope:
+        timer[G_SINCE] = np.nan
+        return False
+    if math.isnan(timer[G_SINCE]):
+        timer[G_SINCE] = t
+        if not math.isnan(last_t) and last_gap > envelope and last_t < t:
+            timer[G_SINCE] = t - (t - last_t) * (envelope - gap) / (last_gap - gap)
+    closed = t - timer[G_SINCE] >= cap[CAP_CLOSING] - CLOSING_TOLERANCE_S
+    return closed and relative_speed <= cap[CAP_REL_SPEED]
 
 
 @njit(cache=True)
@@ -131,25 +156,11 @@ def contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, 
         hx, hy = _contact(con, tgt, pose_v, t_pose, t_vel, contact_out)
         gap = contact_out[0]
         if j >= check_from and tgt[TGT_ANCHORED] == 0.0:
-            # the capture condition on this state (``CaptureWorld._check_grasp``)
-            t = t0 + j * h
-            last_t, last_gap = timer[G_LAST_T], timer[G_LAST_GAP]
-            timer[G_LAST_T] = t
-            timer[G_LAST_GAP] = gap
-            envelope = cap[CAP_ENVELOPE]
-            if gap > envelope:
-                timer[G_SINCE] = np.nan
-            else:
-                if math.isnan(timer[G_SINCE]):
-                    timer[G_SINCE] = t
-                    if not math.isnan(last_t) and last_gap > envelope and last_t < t:
-                        timer[G_SINCE] = t - (t - last_t) * (envelope - gap) / (last_gap - gap)
-                if t - timer[G_SINCE] >= cap[CAP_CLOSING] - CLOSING_TOLERANCE_S:
-                    # hand velocity minus the handle point's velocity
-                    ux = pose_v[3] - (t_vel[0] - t_vel[2] * (hy - t_pose[1]))
-                    uy = pose_v[4] - (t_vel[1] + t_vel[2] * (hx - t_pose[0]))
-                    if math.hypot(ux, uy) <= cap[CAP_REL_SPEED]:
-                        return GRASP, j
+            # hand velocity minus the handle point's velocity
+            ux = pose_v[3] - (t_vel[0] - t_vel[2] * (hy - t_pose[1]))
+            uy = pose_v[4] - (t_vel[1] + t_vel[2] * (hx - t_pose[0]))
+            if grasp_closes(timer, gap, t0 + j * h, cap, math.hypot(ux, uy)):
+                return GRASP, j
         fx, fy = contact_out[5], contact_out[6]
         if contact_out[7] > 0.0 and not checked:
             return STIFFNESS, j

@@ -38,12 +38,8 @@ from flexcapture_env.model.equations import E, rotation
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody
 from flexcapture_env.sim import _contact_kernel
+from flexcapture_env.sim._contact_kernel import CONTACT_MARGIN_M, CONTACT_STABILITY_LIMIT
 from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL, Stepper
-#: largest h_sub * omega_contact (and h_sub * c/m) the held contact force resolves: at 0.3 the
-#: contact period spans > 20 substeps, and the explicit hold stays far from instability (2).
-CONTACT_STABILITY_LIMIT = 0.3
-#: extra gap [m] below which a step is treated as possibly in contact
-CONTACT_MARGIN_M = 1e-3
 
 
 class ContactTooStiff(RuntimeError):
