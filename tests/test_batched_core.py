@@ -208,3 +208,79 @@ def test_world_period_replays_the_readable_world(name: str, dt: float) -> None:
         if w.grasped:
             assert ws[wk.W_CAPTURE_T] == pytest.approx(w.record.capture_time_s, abs=1e-12)
     assert m.world.grasped, "the baseline mission must reach the grasp for this test to cover it"
+
+
+# --------------------------------------------------------------------------------------------
+# Whole episodes: the core against the readable per-robot path
+# --------------------------------------------------------------------------------------------
+def _episode_pair(env_kwargs: dict, seeds, residual_seed: int | None, max_steps: int = 2000):
+    """Run the readable ``CaptureTask`` and the core (N = len(seeds) robots) side by side on the
+    same seeded episodes and actions; yield per-step (label, core, readable) arrays to compare
+    and the end infos."""
+    from gymnasium.utils import seeding
+
+    from flexcapture_env.envs.batched import BatchedCapture
+    from flexcapture_env.envs.capture_env import CaptureTask, EnvOptions
+
+    options = EnvOptions.from_kwargs(env_kwargs)
+    n = len(seeds)
+    core = BatchedCapture(options, n)
+    tasks = [CaptureTask(options, core.config) for _ in range(n)]
+    rngs_ref = [seeding.np_random(int(s))[0] for s in seeds]
+    rngs_core = [seeding.np_random(int(s))[0] for s in seeds]
+    for i in range(n):
+        tasks[i].reset(rngs_ref[i])
+        core.reset_robot(i, rngs_core[i])
+    raw_ref = np.zeros(core.layout.size)
+    row_ref = np.zeros(len(core.reward_inputs[0]))
+    act_rng = np.random.default_rng(residual_seed)
+    active = np.ones(n, dtype=bool)
+    for step in range(max_steps):
+        actions = np.zeros((n, core.n_joints)) if residual_seed is None else \
+            act_rng.uniform(-1.0, 1.0, size=(n, core.n_joints))
+        core.step(actions, active)
+        for i in np.flatnonzero(active):
+            task = tasks[i]
+            task.step(actions[i], row_ref)
+            task.raw_observation(raw_ref)
+            label = f"seed {seeds[i]}, step {step}"
+            yield label + " raw observation", core.raw[i], raw_ref
+            yield label + " reward inputs", core.reward_inputs[i], row_ref
+            assert core.ended()[i] == task.ended, label
+            assert core.truncated()[i] == task.truncated, label
+            assert core.failure(i) == task.failure, label
+            if task.ended:
+                ref_info, core_info = task.end_info(), core.end_info(i)
+                if task.failure != "diverged":  # the core names a divergence in its own words
+                    assert core_info["failure_detail"] == ref_info["failure_detail"], label
+                assert core_info["is_success"] == ref_info["is_success"], label
+                for key, value in ref_info.items():
+                    if isinstance(value, float):
+                        yield f"{label} {key}", np.array([core_info[key]]), np.array([value])
+                active[i] = False
+        if not active.any():
+            return
+    raise AssertionError("episodes did not end")
+
+
+def _assert_pairs(pairs) -> None:
+    for label, got, want in pairs:
+        got, want = np.asarray(got, dtype=float), np.asarray(want, dtype=float)
+        nan = np.isnan(want)
+        assert np.array_equal(np.isnan(got), nan), label
+        assert_close(label, got[~nan], want[~nan]) if (~nan).any() else None
+
+
+def test_core_episodes_equal_the_readable_path_zero_residual() -> None:
+    """FlexCapture-v0's options, zero residual, 3 robots of seeded episodes: every step's raw
+    observation and reward inputs and the end metrics equal the readable path to 1e-10."""
+    from flexcapture_env.registration import ENV_KWARGS
+
+    _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, [0, 1, 2], None))
+
+
+def test_core_episodes_equal_the_readable_path_random_residual() -> None:
+    """Full-scale random residuals (impacts, failures): the same agreement."""
+    from flexcapture_env.registration import ENV_KWARGS
+
+    _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, [3, 4], 5))

@@ -184,7 +184,7 @@ def test_action_mapping():
     for _ in range(30):
         env.step(zeros(env))
     a = np.array([1.0, -0.5, 3.0], dtype=np.float32)  # 3.0 is clipped to 1
-    tau_b = env.unwrapped.task.tau_baseline.copy()
+    tau_b = env.unwrapped.baseline_torque
     _, _, _, _, info = env.step(a)
     np.testing.assert_array_equal(info["tau_baseline"], tau_b)
     np.testing.assert_allclose(info["tau_applied"], np.clip(tau_b + 0.2 * limit * np.clip(a, -1, 1), -limit, limit))
@@ -307,7 +307,7 @@ def test_force_limit_failure_terminates_with_metrics():
 
 
 def test_divergence_ends_the_episode(monkeypatch):
-    env = make(randomize=False)
+    env = make(randomize=False, engine="reference")  # patches the readable world
     env.reset(seed=0)
     env.step(zeros(env))
 
@@ -315,6 +315,22 @@ def test_divergence_ends_the_episode(monkeypatch):
         raise SimulationDiverged("t = 0.01 s: step failed")
 
     monkeypatch.setattr(env.unwrapped.mission.world, "step", broken)
+    obs, r, term, trunc, info = env.step(zeros(env))
+    assert term and not trunc and info["failure"] == "diverged"
+    assert "SimulationDiverged" in info["failure_detail"] and np.all(np.isfinite(obs))
+    assert set(METRIC_KEYS) <= set(info) and info["is_success"] is False
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(zeros(env))
+
+
+def test_divergence_ends_the_episode_compiled():
+    """The core's physics breaking down (a non-finite state: every AVF retry fails) ends the
+    episode as "diverged" with finite observations and the metrics (the reward of a state made
+    NaN by hand is NaN, as on the readable path)."""
+    env = make(randomize=False)
+    env.reset(seed=0)
+    env.step(zeros(env))
+    env.unwrapped._core.q[0, 5] = np.nan
     obs, r, term, trunc, info = env.step(zeros(env))
     assert term and not trunc and info["failure"] == "diverged"
     assert "SimulationDiverged" in info["failure_detail"] and np.all(np.isfinite(obs))
@@ -376,7 +392,7 @@ def test_overrides_of_rates():
     m = env.unwrapped.mission
     assert m.settings.control_period_s == pytest.approx(0.02) and m.n_sub == 10
     env.step(zeros(env))
-    assert m.t == pytest.approx(0.02)
+    assert env.unwrapped.mission.t == pytest.approx(0.02)
 
 
 # ------------------------------------------------------------------------------ vector env

@@ -43,6 +43,9 @@ FAILURE_CODES = ("force_limit", "escaped", "timeout", "not_stabilised", "diverge
 DIVERGENCE_ERRORS = (SimulationDiverged, ContactTooStiff, SingularConfigurationError, np.linalg.LinAlgError,
                      FloatingPointError)
 ACTION_MODES = ("residual", "torque")
+#: how the env steps its episode: the batched compiled core (``envs.batched``) or the readable
+#: per-robot path it is tested against (``CaptureTask`` over ``CaptureMission``)
+ENGINES = ("compiled", "reference")
 RENDER_MODES = ("human", "rgb_array")
 DEFAULT_RESIDUAL_SCALE = 0.2
 #: observation noise std (in observation units) of a randomised episode when obs_noise_std is None
@@ -51,6 +54,8 @@ METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad",
                "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s",
                "duration_s", "impulse_Ns")
 RESET_OPTION_KEYS = tuple(f.name for f in dataclasses.fields(EpisodeParameters))
+#: the phase names by value (``mission.Phase``)
+PHASE_NAMES = tuple(p.name for p in Phase)
 
 
 def failure_code(message: str | None) -> str | None:
@@ -90,6 +95,7 @@ class EnvOptions:
     render_mode: str | None = None
     render_deformation_scale: float = 100.0
     render_size: tuple = (640, 480)
+    engine: str = "compiled"
 
     @classmethod
     def valid_names(cls) -> tuple[str, ...]:
@@ -112,6 +118,8 @@ class EnvOptions:
     def _validate(self) -> None:
         if self.action_mode not in ACTION_MODES:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
+        if self.engine not in ENGINES:
+            raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
         if not (isinstance(self.residual_scale, (int, float)) and np.isfinite(self.residual_scale)
                 and 0 < self.residual_scale <= 2):
             raise ValueError(f"residual_scale must be a fraction of the torque limit in (0, 2], got "
@@ -534,7 +542,14 @@ class FlexCaptureEnv(gym.Env):
     def __init__(self, render_mode: str | None = None, **kwargs):
         self.options = EnvOptions.from_kwargs({"render_mode": render_mode, **kwargs})
         self.render_mode = self.options.render_mode
-        self.task = CaptureTask(self.options)
+        if self.options.engine == "compiled":
+            from flexcapture_env.envs.batched import BatchedCapture  # the core builds on CaptureTask
+
+            self._core = BatchedCapture(self.options, 1)
+            self.task = self._core.tasks[0]
+        else:
+            self._core = None
+            self.task = CaptureTask(self.options)
         self.config = self.task.config
         n = self.task.n_joints
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
@@ -545,6 +560,7 @@ class FlexCaptureEnv(gym.Env):
                                               self.options.observation_scales)
         self._raw = np.zeros(self.layout.size)
         self._reward_row = np.zeros((1, len(INPUTS)))
+        self._active = np.ones(1, dtype=bool)
         self._renderer = None
         self.metadata = dict(self.metadata, render_fps=self._render_fps())
 
@@ -554,8 +570,19 @@ class FlexCaptureEnv(gym.Env):
     # ---------------------------------------------------------------- accessors
     @property
     def mission(self) -> CaptureMission | None:
-        """The current episode's mission (its ``world``, ``plan``, ``history``)."""
+        """The current episode's mission (its ``world``, ``plan``, ``history``). With the compiled
+        engine the world's state, the phase and the contact record are those of the core, synced on
+        access; the ``history`` is kept by the reference engine only (``episode_metrics()`` holds the
+        metrics either way)."""
+        if self._core is not None and self.task.mission is not None:
+            self._core.sync_mission(0)
         return self.task.mission
+
+    @property
+    def baseline_torque(self) -> np.ndarray:
+        """The baseline controller's torque [N m] for the next step (zeros once the episode ended)."""
+        tau = self._core.tau_b[0] if self._core is not None else self.task.tau_baseline
+        return np.array(tau, dtype=float)
 
     @property
     def episode_parameters(self) -> EpisodeParameters | None:
@@ -565,21 +592,30 @@ class FlexCaptureEnv(gym.Env):
         """The current episode's metrics so far (the end-of-episode info)."""
         if self.task.mission is None:
             raise RuntimeError("call reset() first")
-        return self.task.end_info()
+        return self._core.end_info(0) if self._core is not None else self.task.end_info()
 
     # ---------------------------------------------------------------- gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.task.reset(self.np_random, options)
-        obs = self._observe()
-        info = {"t": self.task.mission.t, "phase": Phase(self.task.mission.phase).name,
-                "tau_baseline": self.task.tau_baseline.copy(), "episode_parameters": self.task.params.as_dict()}
+        if self._core is not None:
+            core = self._core
+            core.reset_robot(0, self.np_random, options)
+            obs = self._scaled(core.raw[0])
+            info = {"t": 0.0, "phase": PHASE_NAMES[core.phase()[0]], "tau_baseline": core.tau_b[0].copy(),
+                    "episode_parameters": self.task.params.as_dict()}
+        else:
+            self.task.reset(self.np_random, options)
+            obs = self._observe()
+            info = {"t": self.task.mission.t, "phase": Phase(self.task.mission.phase).name,
+                    "tau_baseline": self.task.tau_baseline.copy(), "episode_parameters": self.task.params.as_dict()}
         if self.render_mode == "human":
             self.render()
         return obs, info
 
     def step(self, action):
         a = self.task.check_action(action)
+        if self._core is not None:
+            return self._step_compiled(a)
         task = self.task
         task.step(a, self._reward_row[0])
         terms, total = self.reward_function.evaluate(self._reward_row)
@@ -596,10 +632,31 @@ class FlexCaptureEnv(gym.Env):
             self.render()
         return obs, reward, terminated, truncated, info
 
+    def _step_compiled(self, a: np.ndarray):
+        core = self._core
+        if not core.started[0] or core.ended()[0]:
+            raise RuntimeError("no episode is running (not reset yet, or it has ended): call reset() before step()")
+        core.step(a[None, :], self._active)
+        terms, total = self.reward_function.evaluate(core.reward_inputs)
+        obs = self._scaled(core.raw[0])
+        ended, truncated = bool(core.ended()[0]), bool(core.truncated()[0])
+        failure = core.failure(0)
+        info = {"t": float(core.t()[0]), "phase": PHASE_NAMES[core.phase()[0]],
+                "tau_baseline": core.last_tau_b[0].copy(), "tau_applied": core.tau_applied[0].copy(),
+                "reward_terms": {k: float(v[0]) for k, v in terms.items()}, "failure": failure}
+        if ended:
+            info.update(core.end_info(0))
+        if self.render_mode == "human":
+            self.render()
+        return obs, float(total[0]), ended and not truncated, truncated, info
+
+    def _scaled(self, raw: np.ndarray) -> np.ndarray:
+        std = self.options.noise_std
+        return self.layout.scale(raw, std, self.np_random if std > 0 else None)
+
     def _observe(self) -> np.ndarray:
         self.task.raw_observation(self._raw)
-        std = self.options.noise_std
-        return self.layout.scale(self._raw, std, self.np_random if std > 0 else None)
+        return self._scaled(self._raw)
 
     def render(self):
         if self.render_mode is None:
@@ -613,7 +670,8 @@ class FlexCaptureEnv(gym.Env):
             self._renderer = CaptureRenderer(self.config, size=self.options.render_size,
                                              deformation_scale=self.options.render_deformation_scale,
                                              human=self.render_mode == "human", fps=self.metadata["render_fps"])
-        frame = self._renderer.draw(self.task.mission, self.task.tau_applied)
+        tau = self._core.tau_applied[0] if self._core is not None else self.task.tau_applied
+        frame = self._renderer.draw(self.mission, tau)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

@@ -137,9 +137,92 @@ class _Shard:
         return [(t.mission, t.tau_applied) for t in self.tasks]
 
 
+class _BatchedShard(_Shard):
+    """A shard on the compiled core (``envs.batched``): one compiled call steps all its robots;
+    the seeding, autoreset and returned arrays are those of ``_Shard``."""
+
+    def __init__(self, options: EnvOptions, n_robots: int, autoreset_mode: AutoresetMode,
+                 max_episode_steps: int | None):
+        from flexcapture_env.envs.batched import BatchedCapture
+
+        self.core = BatchedCapture(options, n_robots)
+        self.tasks = self.core.tasks
+        self.options = options
+        self.k = n_robots
+        self.size = self.core.layout.size
+        self.n_joints = self.core.n_joints
+        self.noise = options.noise_std > 0.0
+        self.autoreset_mode = autoreset_mode
+        self.max_episode_steps = max_episode_steps
+        self.rngs = [None] * n_robots
+        self.steps = np.zeros(n_robots, dtype=np.int64)
+        self.needs_reset = np.ones(n_robots, dtype=bool)
+
+    def _reset_one(self, j: int, seed: int | None, options: dict | None, raw: np.ndarray, noise: np.ndarray) -> dict:
+        if seed is not None:
+            self.rngs[j] = seeding.np_random(int(seed))[0]
+        self.core.reset_robot(j, self._rng(j), options)
+        self.steps[j] = 0
+        self.needs_reset[j] = False
+        raw[:] = self.core.raw[j]
+        if self.noise:
+            noise[:] = self.rngs[j].standard_normal(self.size)
+        return {"episode_parameters": self.core.params[j].as_dict()}
+
+    def step(self, actions: np.ndarray) -> dict:
+        k, size, core = self.k, self.size, self.core
+        active = ~self.needs_reset
+        if self.autoreset_mode == AutoresetMode.DISABLED and not active.all():
+            raise RuntimeError("a robot's episode has ended: reset it with options={'reset_mask': ...} "
+                               "(autoreset_mode DISABLED)")
+        if active.any():
+            core.step(actions, active)
+        raw = core.raw.copy()
+        noise = np.zeros((k, size))
+        inputs = np.where(active[:, None], core.reward_inputs, 0.0)
+        tau_b = core.last_tau_b.copy()
+        tau = np.where(active[:, None], core.tau_applied, 0.0)
+        ended = core.ended() & active
+        truncated_core = core.truncated() & active
+        self.steps[active] += 1
+        limit = self.max_episode_steps
+        truncated = truncated_core | (active & (limit is not None) & (self.steps >= (limit or 0)))
+        terminated = ended & ~truncated_core
+        if self.noise:
+            for j in np.flatnonzero(active):
+                noise[j] = self.rngs[j].standard_normal(size)
+        reset_infos = {}
+        for j in np.flatnonzero(~active):
+            reset_infos[j] = self._reset_one(j, None, None, raw[j], noise[j])
+            tau_b[j] = core.tau_b[j]
+        end_infos = {int(j): core.end_info(int(j)) for j in np.flatnonzero(terminated | truncated)}
+        out = {"raw": raw, "noise": noise, "inputs": inputs, "tau_baseline": tau_b, "tau_applied": tau,
+               "terminated": terminated, "truncated": truncated, "end_infos": end_infos,
+               "t": core.t(), "phase": core.phase(), "failure": [core.failure(j) for j in range(k)]}
+        done = sorted(end_infos)
+        if done and self.autoreset_mode == AutoresetMode.SAME_STEP:
+            out["final_raw"], out["final_noise"] = raw[done].copy(), noise[done].copy()
+            for j in done:
+                self._reset_one(j, None, None, raw[j], noise[j])
+        elif done:
+            self.needs_reset[done] = True
+        return out
+
+    def renderable(self) -> list:
+        out = []
+        for j in range(self.k):
+            self.core.sync_mission(j)
+            out.append((self.core.tasks[j].mission, self.core.tau_applied[j]))
+        return out
+
+
+def _shard_class(options: EnvOptions) -> type:
+    return _BatchedShard if options.engine == "compiled" else _Shard
+
+
 def _worker(conn, options, n_robots, autoreset_mode, max_episode_steps):
     try:
-        shard = _Shard(options, n_robots, autoreset_mode, max_episode_steps)
+        shard = _shard_class(options)(options, n_robots, autoreset_mode, max_episode_steps)
         conn.send(("ok", None))
     except Exception as err:  # noqa: BLE001 - report to the main process
         conn.send(("error", err))
@@ -189,12 +272,21 @@ class _RemoteShard:
             self.process.terminate()
 
 
-class _LocalShard(_Shard):
+class _LocalShard:
+    """A shard in this process, behind the interface of ``_RemoteShard``."""
+
+    def __init__(self, options, n_robots, autoreset_mode, max_episode_steps):
+        self.shard = _shard_class(options)(options, n_robots, autoreset_mode, max_episode_steps)
+        self.k = n_robots
+
     def call_async(self, cmd, *args):
-        self._pending = getattr(self, cmd)(*args)
+        self._pending = getattr(self.shard, cmd)(*args)
 
     def result(self):
         return self._pending
+
+    def renderable(self) -> list:
+        return self.shard.renderable()
 
     def close(self):
         pass

@@ -1,0 +1,347 @@
+"""The batched core's compiled control period: N robots advanced by one call.
+
+One call of :func:`core_step` does, for every active robot i (``numba.prange`` over robots),
+what the readable per-robot path does in Python (``CaptureTask.step`` over ``CaptureMission``
+and ``CaptureWorld``):
+
+1. action -> torque: tau = clip(tau_b + residual_gain a, -L, L) (residual) or L a (torque), a
+   clipped to [-1, 1];
+2. the world over the control period (``sim._world_kernel.world_period``);
+3. the phase machine (``CaptureMission._advance_phase``) and the history the metrics need, kept
+   as running sums (``CaptureMission.metrics``): max base attitude deviation, tracking error
+   sums over the approach rows, control effort, and a ring of the last second of strain energy;
+4. the episode end (``CaptureTask.step``: mission finished, time limit, divergence) and the next
+   baseline torque of the new phase (``control._laws_kernel``);
+5. the reward inputs (``rewards.INPUTS``) and the raw observation (``CaptureTask.raw_observation``).
+
+Only the scaling and noise of the observation, the reward's weighted sum and the info dicts
+stay in Python (``envs.batched``), vectorised over the robots. The per-robot state lives in
+arrays with a leading robot axis; the scalars of the world in ``ws`` (``W_*`` of the world
+kernel), those of the mission in ``ms`` (``M_*`` below), shared settings in ``settings``
+(``S_*``) and per-joint gains in ``gains`` (``G_*`` rows).
+"""
+from __future__ import annotations
+
+import math
+import numpy as np
+from numba import njit, prange
+
+from flexcapture_env.control import _laws_kernel as laws
+from flexcapture_env.envs.rewards import (
+    _ATT,
+    _CAPTURED,
+    _EFFORT,
+    _FAILED,
+    _PEAK,
+    _POS,
+    _PROGRESS,
+    _RATE,
+    _SPEED,
+    _STEP_F,
+    _STRAIN,
+    _SUCCEEDED,
+)
+from flexcapture_env.model._kernel import AVFWorkspace, dynamics, elastic
+from flexcapture_env.planning._reference_kernel import cartesian_reference, joint_reference
+from flexcapture_env.sim import _world_kernel as wk
+from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL
+
+# ---- phases (``mission.Phase``)
+P_OBSERVE, P_APPROACH, P_CAPTURE, P_STABILISE, P_DONE, P_FAILED = range(6)
+
+# ---- the mission's scalars per robot
+(M_PHASE, M_PLAN_T, M_TIME_LIMIT, M_CAP_X, M_CAP_Y, M_CART_X0, M_CART_Y0, M_CART_DX, M_CART_DY, M_Q0_X, M_Q0_Y,
+ M_Q0_TH, M_D0, M_D_PREV, M_WAS_GRASPED, M_PREV_PEAK, M_TRUNCATED, M_ENDED, M_MAX_ATT, M_TRACK_SQ, M_TRACK_N,
+ M_EFFORT, M_RING_HEAD, M_RING_N, M_LAST_T, M_LAST_QX, M_LAST_QY, M_STRAIN, M_HAND_X, M_HAND_Y, M_HAND_VX,
+ M_HAND_VY, M_HAND_ANGLE, M_STATUS) = range(34)
+N_MISSION = 34
+#: M_STATUS: how a divergence came about (the readable path's exception), 0 none
+STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
+
+# ---- shared settings
+(S_DT, S_PERIOD, S_N_STEPS, S_N_SUB, S_SWITCH_GAP, S_TIMEOUT, S_STABILISE_T, S_STABILISED_RATE, S_MASS_SCALE,
+ S_CAP_INERTIA_X, S_CAP_INERTIA_Y, S_CAP_DAMPING_X, S_CAP_DAMPING_Y, S_CAP_STIFFNESS_X, S_CAP_STIFFNESS_Y,
+ S_NULL_DAMPING, S_SINGULAR, S_IMPEDANCE, S_RESIDUAL, S_REACH_LIMIT, S_MOUNT_X, S_MOUNT_Y, S_VIBRATION_WINDOW,
+ S_TIME_TOL) = range(24)
+N_SETTINGS = 24
+
+# ---- per-joint gains (rows)
+G_KP, G_KD, G_STAB_KP, G_STAB_KD, G_VIBRATION, G_LIMIT, G_RESIDUAL = range(7)
+N_GAINS = 7
+
+
+@njit(cache=True)
+def _hand(fpar, ipar, angle_row, q, qd, ms):
+    """Hand pose and velocity of the world robot into ms[M_HAND_*]."""
+    n = ipar[1]
+    ee = dynamics(fpar, ipar, q, qd, 0)[4]
+    vx = 0.0
+    vy = 0.0
+    for k in range(n):
+        vx += ee[3 + k] * qd[k]
+        vy += ee[3 + n + k] * qd[k]
+    ms[M_HAND_X] = ee[0]
+    ms[M_HAND_Y] = ee[1]
+    ms[M_HAND_ANGLE] = ee[2]
+    ms[M_HAND_VX] = vx
+    ms[M_HAND_VY] = vy
+
+
+@njit(cache=True)
+def baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, ws, theta_hold, breaks,
+                    coefficients, gains, settings, tau):
+    """``CaptureMission.baseline_torque`` for the current phase into ``tau``; the law's status."""
+    nj = joints.shape[0]
+    phase = int(ms[M_PHASE])
+    t = ws[wk.W_T]
+    T = ms[M_PLAN_T]
+    limit = gains[G_LIMIT]
+    tracking = phase == P_APPROACH or (phase == P_CAPTURE and settings[S_IMPEDANCE] == 0.0)
+    if tracking:
+        th = np.empty(nj)
+        v = np.empty(nj)
+        a = np.empty(nj)
+        joint_reference(t, T, breaks, coefficients, th, v, a)
+        return laws.tracking_torque(model_fpar, ipar, q, qd, joints, base, flex, th, v, a, gains[G_KP], gains[G_KD],
+                                    limit, tau)
+    if phase == P_CAPTURE:
+        x = np.empty(2)
+        xv = np.empty(2)
+        xa = np.empty(2)
+        start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
+        disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
+        cartesian_reference(t, T, start, disp, x, xv, xa)
+        force = np.array([ws[wk.W_FX], ws[wk.W_FY]])
+        inertia = np.array([settings[S_CAP_INERTIA_X], settings[S_CAP_INERTIA_Y]])
+        damping = np.array([settings[S_CAP_DAMPING_X], settings[S_CAP_DAMPING_Y]])
+        stiffness = np.array([settings[S_CAP_STIFFNESS_X], settings[S_CAP_STIFFNESS_Y]])
+        return laws.impedance_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, x, xv, xa, force,
+                                     inertia, damping, stiffness, settings[S_NULL_DAMPING], settings[S_SINGULAR],
+                                     limit, tau)
+    if phase == P_STABILISE:
+        return laws.stabilise_torque(model_fpar, ipar, q, qd, joints, base, flex, theta_hold, gains[G_STAB_KP],
+                                     gains[G_STAB_KD], gains[G_VIBRATION], limit, tau)
+    tau[:] = 0.0
+    return laws.OK
+
+
+@njit(cache=True)
+def _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, settings):
+    """``CaptureMission._advance_phase`` (the held model of phase 5 gets the grasped payload)."""
+    if ws[wk.W_FAILURE] != wk.FAIL_NONE:
+        ms[M_PHASE] = P_FAILED
+        return
+    t = ws[wk.W_T]
+    if ms[M_PHASE] == P_APPROACH:
+        if ws[wk.W_GAP] <= settings[S_SWITCH_GAP] or t >= ms[M_PLAN_T]:
+            ms[M_PHASE] = P_CAPTURE
+    if ms[M_PHASE] == P_CAPTURE:
+        if ws[wk.W_GRASPED] != 0.0:
+            scale = settings[S_MASS_SCALE]
+            model_fpar[wk._PAYLOAD_MASS] = plant_fpar[wk._PAYLOAD_MASS] * scale
+            model_fpar[wk._PAYLOAD_INERTIA] = plant_fpar[wk._PAYLOAD_INERTIA] * scale
+            model_fpar[wk._PAYLOAD_X] = plant_fpar[wk._PAYLOAD_X]
+            model_fpar[wk._PAYLOAD_Y] = plant_fpar[wk._PAYLOAD_Y]
+            for a in range(joints.shape[0]):
+                theta_hold[a] = q[joints[a]]
+            ms[M_PHASE] = P_STABILISE
+        elif t > ms[M_PLAN_T] + settings[S_TIMEOUT]:
+            ms[M_PHASE] = P_FAILED
+            wk._fail(ws, wk.FAIL_TIMEOUT, 0.0, t)
+    elif ms[M_PHASE] == P_STABILISE and t >= ws[wk.W_CAPTURE_T] + settings[S_STABILISE_T] - 1e-9:
+        rate = 0.0
+        for a in range(joints.shape[0]):
+            rate = max(rate, abs(qd[joints[a]]))
+        if rate <= settings[S_STABILISED_RATE]:
+            ms[M_PHASE] = P_DONE
+        else:
+            ms[M_PHASE] = P_FAILED
+            wk._fail(ws, wk.FAIL_NOT_STABILISED, rate, t)
+
+
+@njit(cache=True)
+def _record(plant_fpar, ipar, q, tau, ms, ws, ring, settings):
+    """``CaptureMission._record`` as running sums (the metrics' history)."""
+    t = ws[wk.W_T]
+    ms[M_LAST_T] = t
+    ms[M_LAST_QX] = q[0]
+    ms[M_LAST_QY] = q[1]
+    ms[M_MAX_ATT] = max(ms[M_MAX_ATT], abs(q[2] - ms[M_Q0_TH]))
+    if ms[M_PHASE] <= P_APPROACH:
+        x = np.empty(2)
+        xv = np.empty(2)
+        xa = np.empty(2)
+        start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
+        disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
+        cartesian_reference(min(t, ms[M_PLAN_T]), ms[M_PLAN_T], start, disp, x, xv, xa)
+        ex = ms[M_HAND_X] - x[0]
+        ey = ms[M_HAND_Y] - x[1]
+        ms[M_TRACK_SQ] += ex * ex + ey * ey
+        ms[M_TRACK_N] += 1.0
+    acc = 0.0
+    for a in range(tau.shape[0]):
+        acc += tau[a] * tau[a]
+    ms[M_EFFORT] += acc
+    n = ipar[1]
+    energy = elastic(plant_fpar, ipar, q, np.zeros(n), np.zeros((1, 1)), False, plant_fpar[4] != 0.0)
+    ms[M_STRAIN] = energy
+    head = int(ms[M_RING_HEAD])
+    ring[head, 0] = t
+    ring[head, 1] = energy
+    ms[M_RING_HEAD] = (head + 1) % ring.shape[0]
+    ms[M_RING_N] = min(ms[M_RING_N] + 1.0, ring.shape[0])
+
+
+@njit(cache=True)
+def _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, out):
+    """``CaptureTask.raw_observation`` into ``out`` (the layout of ``observation.entry_sizes``)."""
+    nj = joints.shape[0]
+    out[0] = q[0] - ms[M_Q0_X]
+    out[1] = q[1] - ms[M_Q0_Y]
+    out[2] = q[2] - ms[M_Q0_TH]
+    out[3] = qd[0]
+    out[4] = qd[1]
+    out[5] = qd[2]
+    k = 6
+    for a in range(nj):
+        out[k + a] = q[joints[a]]
+        out[k + nj + a] = qd[joints[a]]
+        out[k + 2 * nj + a] = q[tip_v[a]] * inv_length[a]
+        out[k + 3 * nj + a] = qd[tip_v[a]] * inv_length[a]
+    k += 4 * nj
+    hx, hy = ms[M_HAND_X], ms[M_HAND_Y]
+    out[k] = hx - ms[M_CAP_X]
+    out[k + 1] = hy - ms[M_CAP_Y]
+    out[k + 2] = ms[M_HAND_VX]
+    out[k + 3] = ms[M_HAND_VY]
+    if ws[wk.W_GRASPED] == 0.0:
+        px, py, pth = ws[wk.W_TX], ws[wk.W_TY], ws[wk.W_TTH]
+    else:  # where the hand holds it (``CaptureWorld.target_pose``)
+        ca, sa = math.cos(ms[M_HAND_ANGLE]), math.sin(ms[M_HAND_ANGLE])
+        px = hx + ca * ws[wk.W_OFFSET_X] - sa * ws[wk.W_OFFSET_Y]
+        py = hy + sa * ws[wk.W_OFFSET_X] + ca * ws[wk.W_OFFSET_Y]
+        pth = ms[M_HAND_ANGLE] + ws[wk.W_REL_ANGLE]
+    c, s = math.cos(pth), math.sin(pth)
+    ox, oy = tgt[wk.ck.TGT_OFFSET_X], tgt[wk.ck.TGT_OFFSET_Y]
+    out[k + 4] = px + c * ox - s * oy - hx
+    out[k + 5] = py + s * ox + c * oy - hy
+    out[k + 6] = ws[wk.W_FX]
+    out[k + 7] = ws[wk.W_FY]
+    out[k + 8] = ws[wk.W_GRASPED]
+    phase = int(ms[M_PHASE])
+    for b in range(3):
+        out[k + 9 + b] = 0.0
+    if P_APPROACH <= phase <= P_STABILISE and ms[M_ENDED] == 0.0:
+        out[k + 9 + phase - P_APPROACH] = 1.0
+    limit = ms[M_TIME_LIMIT]
+    out[k + 12] = max(0.0, (limit - ws[wk.W_T]) / limit)
+    for a in range(nj):
+        out[k + 13 + a] = tau_b[a]
+
+
+@njit(cache=True)
+def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v, inv_length,
+                 q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients, ring, gains,
+                 settings, forces, contact, work, reward_row, raw):
+    """One control period of one robot (module docstring, steps 1-5)."""
+    nj = joints.shape[0]
+    limit = gains[G_LIMIT]
+    residual = settings[S_RESIDUAL] != 0.0
+    a = np.empty(nj)
+    effort = 0.0
+    for j in range(nj):
+        a[j] = min(max(action[j], -1.0), 1.0)
+        if residual:
+            tau_applied[j] = min(max(tau_b[j] + gains[G_RESIDUAL, j] * a[j], -limit[j]), limit[j])
+            effort += a[j] * a[j]
+        else:
+            tau_applied[j] = limit[j] * a[j]
+            r = tau_applied[j] / limit[j]
+            effort += r * r
+    wk.world_period(plant_fpar, ipar, D, free, angle_row, settings[S_MOUNT_X:S_MOUNT_Y + 1], settings[S_REACH_LIMIT],
+                    q, qd, p, tau_applied, joints, settings[S_DT], int(settings[S_N_STEPS]), int(settings[S_N_SUB]),
+                    con, tgt, cap, ws, forces, contact, NEWTON_TOL, NEWTON_MAX_ITER, work)
+    diverged = ws[wk.W_FAILURE] == wk.FAIL_DIVERGED
+    _hand(plant_fpar, ipar, angle_row, q, qd, ms)
+    if not diverged:  # the readable path raises out of the world: no phase update, no history row
+        _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, settings)
+        _record(plant_fpar, ipar, q, tau_applied, ms, ws, ring, settings)
+    else:
+        ms[M_STRAIN] = elastic(plant_fpar, ipar, q, np.zeros(ipar[1]), np.zeros((1, 1)), False,
+                               plant_fpar[4] != 0.0)
+    finished = ms[M_PHASE] == P_DONE or ms[M_PHASE] == P_FAILED
+    if not diverged and not finished and ws[wk.W_T] >= ms[M_TIME_LIMIT] - settings[S_TIME_TOL]:
+        ms[M_TRUNCATED] = 1.0
+    ended = diverged or finished or ms[M_TRUNCATED] != 0.0
+    if not ended:
+        status = baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, ws, theta_hold, breaks,
+                                 coefficients, gains, settings, tau_b)
+        if status != laws.OK:
+            ms[M_STATUS] = status
+            wk._fail(ws, wk.FAIL_DIVERGED, 0.0, ws[wk.W_T])
+            ended = True
+    if ended:
+        tau_b[:] = 0.0
+        ms[M_ENDED] = 1.0
+    # reward inputs (``CaptureTask._reward_inputs``)
+    grasped = ws[wk.W_GRASPED] != 0.0
+    if ms[M_WAS_GRASPED] == 0.0:
+        d = math.hypot(ms[M_HAND_X] - ms[M_CAP_X], ms[M_HAND_Y] - ms[M_CAP_Y])
+        reward_row[_PROGRESS] = (ms[M_D_PREV] - d) / ms[M_D0]
+        ms[M_D_PREV] = d
+    else:
+        reward_row[_PROGRESS] = 0.0
+    reward_row[_ATT] = abs(q[2] - ms[M_Q0_TH])
+    reward_row[_POS] = math.hypot(q[0] - ms[M_Q0_X], q[1] - ms[M_Q0_Y])
+    reward_row[_SPEED] = math.hypot(qd[0], qd[1])
+    reward_row[_RATE] = abs(qd[2])
+    reward_row[_PEAK] = ws[wk.W_PEAK] - ms[M_PREV_PEAK]
+    ms[M_PREV_PEAK] = ws[wk.W_PEAK]
+    reward_row[_STEP_F] = ws[wk.W_STEP_FORCE]
+    reward_row[_STRAIN] = ms[M_STRAIN]
+    reward_row[_EFFORT] = effort / nj
+    reward_row[_CAPTURED] = 1.0 if grasped and ms[M_WAS_GRASPED] == 0.0 else 0.0
+    ms[M_WAS_GRASPED] = 1.0 if grasped else 0.0
+    reward_row[_SUCCEEDED] = 1.0 if ms[M_PHASE] == P_DONE else 0.0
+    reward_row[_FAILED] = 1.0 if ws[wk.W_FAILURE] != wk.FAIL_NONE else 0.0
+    _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, raw)
+
+
+def _core_step(actions, active, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
+               inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients, ring,
+               gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
+    """Advance every robot with ``active[i]`` by one control period (module docstring); the
+    leading axis of every per-robot array is the robot."""
+    for i in prange(actions.shape[0]):
+        if active[i]:
+            robot_period(actions[i], plant_fpar[i], model_fpar[i], ipar, D[i], free, angle_row, joints, base, flex,
+                         tip_v, inv_length, q[i], qd[i], p[i], tgt[i], con, cap, ws[i], ms[i], tau_b[i],
+                         tau_applied[i], theta_hold[i], breaks[i], coefficients[i], ring[i], gains, settings,
+                         forces[i], contact[i], AVFWorkspace(jac[i], piv[i], acc[i]), reward_inputs[i], raw[i])
+
+
+#: the robots over the machine's cores (numba threads), for batches of PARALLEL_MIN_ROBOTS or more
+core_step_parallel = njit(cache=True, parallel=True)(_core_step)
+#: the robots one after the other in the calling thread (no thread start-up: the single env)
+core_step_serial = njit(cache=True)(_core_step)
+#: fewer robots than this step serially (a thread team's wake-up costs more than it saves)
+PARALLEL_MIN_ROBOTS = 8
+
+
+def core_step(actions, active, *arrays):
+    """``_core_step`` in the calling thread for few robots, over numba's threads for many."""
+    step = core_step_parallel if actions.shape[0] >= PARALLEL_MIN_ROBOTS else core_step_serial
+    step(actions, active, *arrays)
+
+
+@njit(cache=True)
+def start_episode(plant_fpar, model_fpar, ipar, angle_row, joints, base, flex, tip_v, inv_length, q, qd, tgt, ws, ms,
+                  tau_b, theta_hold, breaks, coefficients, ring, gains, settings, raw):
+    """The start of an episode (``CaptureMission.__init__``'s first history row, the first
+    baseline torque of ``CaptureTask.reset``) and its raw observation; the law's status."""
+    _hand(plant_fpar, ipar, angle_row, q, qd, ms)
+    _record(plant_fpar, ipar, q, np.zeros(joints.shape[0]), ms, ws, ring, settings)
+    status = baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, ws, theta_hold, breaks,
+                             coefficients, gains, settings, tau_b)
+    _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, raw)
+    return status
