@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import difflib
 import functools
 import importlib.resources
 import math
@@ -46,6 +45,8 @@ from typing import Any, Union
 
 import numpy as np
 import yaml
+
+from flexcapture_env.naming import did_you_mean
 
 __all__ = [
     "BaseConfig",
@@ -307,12 +308,8 @@ def _check_keys(cls: type, data: Mapping[str, Any]) -> None:
     valid = cls.valid_keys(data)
     for key in data:
         if key not in valid:
-            hint = ""
-            if isinstance(key, str):
-                close = difflib.get_close_matches(key, valid, n=1)
-                hint = f"; did you mean {close[0]!r}?" if close else ""
             name = key if isinstance(key, str) else repr(key)
-            raise ConfigError(f": unknown key; valid keys: {', '.join(valid)}{hint}", str(name))
+            raise ConfigError(f": unknown key; valid keys: {', '.join(valid)}{did_you_mean(key, valid)}", str(name))
     for field in _schema_fields(cls):
         if field.name not in data and not _has_default(field):
             spec = _spec(field)

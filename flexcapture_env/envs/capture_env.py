@@ -9,7 +9,6 @@ the native vector env (``vector_env.FlexCaptureVectorEnv``) share.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 import os
 from collections.abc import Mapping
@@ -34,6 +33,7 @@ from flexcapture_env.envs.randomization import (
 )
 from flexcapture_env.envs.rewards import COL, INPUTS, RewardFunction
 from flexcapture_env.mission import CaptureMission, Phase
+from flexcapture_env.naming import quote_with_hints
 from flexcapture_env.sim.capture import ContactTooStiff
 from flexcapture_env.sim.stepper import SimulationDiverged
 
@@ -100,11 +100,8 @@ class EnvOptions:
         valid = cls.valid_names()
         unknown = [k for k in kwargs if k not in valid]
         if unknown:
-            hints = []
-            for k in unknown:
-                close = difflib.get_close_matches(k, valid, n=1)
-                hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
-            raise TypeError(f"{owner}: unknown keyword argument(s) {', '.join(hints)}; valid ones: {', '.join(valid)}")
+            raise TypeError(f"{owner}: unknown keyword argument(s) {quote_with_hints(unknown, valid)}; "
+                            f"valid ones: {', '.join(valid)}")
         opts = cls(**kwargs)
         opts._validate()
         return opts
