@@ -1,8 +1,10 @@
 """Hyperparameters of the RL agents, in the RL Zoo's YAML convention.
 
 A file holds one algorithm's settings per environment; the top-level key is the env id, the
-values are Stable-Baselines3 constructor kwargs plus a few keys the training script consumes
-(as in RL Zoo's ``hyperparams/*.yml``)::
+values are Stable-Baselines3 constructor kwargs plus the keys RL Zoo's loader consumes itself
+(as in RL Zoo's ``hyperparams/*.yml``), so the same file also runs with
+``python -m rl_zoo3.train --algo sac --env FlexCapture-v0 --gym-packages flexcapture_env
+--conf-file configs/agents/sac.yaml``::
 
     FlexCapture-v0:
       n_timesteps: !!float 1e5        # default of --timesteps
@@ -13,12 +15,24 @@ values are Stable-Baselines3 constructor kwargs plus a few keys the training scr
       noise_type: normal               # TD3/SAC action noise: normal | ornstein-uhlenbeck
       noise_std: 0.1
       env_kwargs: {}                   # gym.make kwargs (e.g. action_mode: torque)
-      residual:                        # only applied when the env's action_mode is "residual"
-        zero_init_actor: true          # initial action ~ 0 = the computed-torque baseline
-        log_std_init: -2.0             # SAC/PPO: initial exploration std (exp) of the residual
-        actor_burn_in_steps: 5000      # gradient steps of the critic alone before the actor moves
+      callback:                        # RL Zoo's callback list: dotted class path -> kwargs
+        - agents.residual.ResidualStart:   # only acts when the env's action_mode is "residual"
+            zero_init_actor: true          # initial action ~ 0 = the computed-torque baseline
+            log_std_init: -2.0             # SAC/PPO: initial exploration std (exp) of the residual
+            actor_burn_in_steps: 5000      # gradient steps of the critic alone before the actor moves
       learning_rate: !!float 3e-4      # "lin_3e-4": linear decay to 0 (RL Zoo)
       ...                              # any other kwarg of the SB3 algorithm
+
+    flexcapture_train:                 # flexcapture train's schedule (RL Zoo ignores this section;
+      FlexCapture-v0:                  #   it has --eval-freq, --eval-episodes, --save-freq)
+        eval_freq: 10000
+        eval_episodes: 10
+        checkpoint_freq: 10000
+
+``flexcapture train`` reads the ``ResidualStart`` entry as its residual settings (and builds any
+other ``callback`` entry by its dotted path, as RL Zoo does); a ``residual:`` mapping with the
+same three keys in the env's section (older files, ``--params residual:{...}``) is still read,
+and a ``--params residual:{...}`` override replaces the file's settings.
 
 ``policy_kwargs`` strings are parsed, not executed: only literals, ``dict(...)``, lists, tuples
 and the names of torch activation functions (``nn.ReLU``, ``th.nn.Tanh``, ``"ReLU"``) are allowed.
@@ -32,15 +46,16 @@ from __future__ import annotations
 
 import ast
 import copy
-import difflib
 import importlib.resources
 import inspect
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import yaml
+
+from flexcapture_env.naming import did_you_mean, quote_with_hints
 
 #: the algorithms of ``flexcapture train --algo``
 ALGOS = ("sac", "td3", "ppo")
@@ -51,7 +66,12 @@ CONFIG_PACKAGE = "flexcapture_env.configs"
 SOURCE_TREE_AGENTS_DIR = Path(__file__).resolve().parent.parent / "configs" / AGENTS_SUBDIR
 #: keys consumed by the training script (everything else goes to the SB3 constructor)
 SCRIPT_KEYS = ("n_timesteps", "policy", "policy_kwargs", "normalize", "n_envs", "noise_type", "noise_std",
-               "env_kwargs", "residual", "eval_freq", "eval_episodes", "checkpoint_freq")
+               "env_kwargs", "callback", "residual", "eval_freq", "eval_episodes", "checkpoint_freq")
+#: top-level section of the run schedule (per env id), which RL Zoo's loader does not read
+RUN_SECTION = "flexcapture_train"
+RUN_KEYS = ("eval_freq", "eval_episodes", "checkpoint_freq")
+#: the ``callback`` entry that carries the residual start (``agents.residual.ResidualStart``)
+RESIDUAL_CALLBACK = "agents.residual.ResidualStart"
 #: SB3 kwargs the training script sets itself (an error in a hyperparameter file)
 SCRIPT_SET = ("action_noise", "tensorboard_log", "seed", "verbose", "device", "_init_setup_model")
 NOISE_TYPES = ("normal", "ornstein-uhlenbeck")
@@ -69,9 +89,7 @@ def algo_class(algo: str):
 def check_algo(algo: str) -> str:
     key = str(algo).lower()
     if key not in ALGOS:
-        close = difflib.get_close_matches(key, ALGOS, n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
-        raise ValueError(f"unknown algo {algo!r}{hint}; choose one of {', '.join(ALGOS)}")
+        raise ValueError(f"unknown algo {algo!r}{did_you_mean(key, ALGOS)}; choose one of {', '.join(ALGOS)}")
     return key
 
 
@@ -130,14 +148,30 @@ def load_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
     if not isinstance(data, Mapping) or not data:
         raise ValueError(f"{path}: expected a mapping of env id -> hyperparameters")
     key = env_id if env_id in data else strip_module(env_id)
-    if key not in data:
-        raise ValueError(f"{path}: no hyperparameters for env {env_id!r}; it has: {', '.join(map(str, data))}")
+    if key not in data or key == RUN_SECTION:
+        envs = [str(k) for k in data if k != RUN_SECTION]
+        raise ValueError(f"{path}: no hyperparameters for env {env_id!r}; it has: {', '.join(envs)}")
     hp = data[key]
     if hp is None:
         hp = {}
     if not isinstance(hp, Mapping):
         raise ValueError(f"{path}: {key}: expected a mapping of hyperparameters, got {type(hp).__name__}")
-    return copy.deepcopy(dict(hp))
+    hp = copy.deepcopy(dict(hp))
+    section = data.get(RUN_SECTION) or {}
+    if not isinstance(section, Mapping):
+        raise ValueError(f"{path}: {RUN_SECTION}: expected a mapping of env id -> {', '.join(RUN_KEYS)}")
+    schedule = section.get(key) or {}
+    if not isinstance(schedule, Mapping):
+        raise ValueError(f"{path}: {RUN_SECTION}.{key}: expected a mapping with keys {', '.join(RUN_KEYS)}")
+    unknown = [k for k in schedule if k not in RUN_KEYS]
+    if unknown:
+        raise ValueError(f"{path}: {RUN_SECTION}.{key}: unknown key(s) {quote_with_hints(unknown, RUN_KEYS)}; "
+                         f"valid: {', '.join(RUN_KEYS)}")
+    twice = [k for k in schedule if k in hp]
+    if twice:
+        raise ValueError(f"{path}: {', '.join(twice)} set both in {key} and in {RUN_SECTION}.{key}; keep one")
+    hp.update(copy.deepcopy(dict(schedule)))
+    return hp
 
 
 def parse_overrides(items: list[str] | None) -> dict[str, Any]:
@@ -274,22 +308,70 @@ class ResidualSettings:
     actor_burn_in_steps: int = 0
 
     @classmethod
-    def parse(cls, value: Any) -> "ResidualSettings":
+    def parse(cls, value: Any, where: str = "residual") -> "ResidualSettings":
+        """Validated settings from a mapping with ``RESIDUAL_KEYS`` (None: the defaults);
+        ``where`` names the source in error messages."""
         if value is None:
             return cls()
         if not isinstance(value, Mapping):
-            raise ValueError(f"residual must be a mapping with keys {', '.join(RESIDUAL_KEYS)}, got {value!r}")
+            raise ValueError(f"{where} must be a mapping with keys {', '.join(RESIDUAL_KEYS)}, got {value!r}")
         unknown = [k for k in value if k not in RESIDUAL_KEYS]
         if unknown:
-            raise ValueError(f"residual: unknown key(s) {unknown}; valid: {', '.join(RESIDUAL_KEYS)}")
+            raise ValueError(f"{where}: unknown key(s) {quote_with_hints(unknown, RESIDUAL_KEYS)}; "
+                             f"valid: {', '.join(RESIDUAL_KEYS)}")
         s = cls(**value)
         if not isinstance(s.zero_init_actor, bool):
-            raise ValueError(f"residual.zero_init_actor must be true or false, got {s.zero_init_actor!r}")
+            raise ValueError(f"{where}.zero_init_actor must be true or false, got {s.zero_init_actor!r}")
         if s.log_std_init is not None:
             s.log_std_init = float(s.log_std_init)
         if not (isinstance(s.actor_burn_in_steps, int) and s.actor_burn_in_steps >= 0):
-            raise ValueError(f"residual.actor_burn_in_steps must be an integer >= 0, got {s.actor_burn_in_steps!r}")
+            raise ValueError(f"{where}.actor_burn_in_steps must be an integer >= 0, got {s.actor_burn_in_steps!r}")
         return s
+
+
+def parse_callbacks(value: Any) -> list[tuple[str, dict[str, Any]]]:
+    """RL Zoo's ``callback`` value -> ``[(dotted class path, kwargs), ...]``.
+
+    Accepted as RL Zoo's ``rl_zoo3.utils.get_callback_list`` does: a dotted path, a one-key
+    mapping ``{path: kwargs}``, or a list of those.
+    """
+    if value is None:
+        return []
+    items = value if isinstance(value, list) else [value]
+    out = []
+    for item in items:
+        if isinstance(item, str):
+            name, kwargs = item, {}
+        elif isinstance(item, Mapping) and len(item) == 1:
+            name, kwargs = next(iter(item.items()))
+            kwargs = {} if kwargs is None else kwargs
+        else:
+            raise ValueError(f"callback: expected a dotted class path or a one-key mapping {{path: kwargs}}, "
+                             f"got {item!r} (check the indentation)")
+        if not (isinstance(name, str) and "." in name):
+            raise ValueError(f"callback: {name!r} is not a dotted class path (e.g. {RESIDUAL_CALLBACK})")
+        if not isinstance(kwargs, Mapping):
+            raise ValueError(f"callback {name}: expected a mapping of keyword arguments, got {kwargs!r}")
+        out.append((name, dict(kwargs)))
+    return out
+
+
+def _residual_and_callbacks(hp: Mapping[str, Any], overrides: Mapping[str, Any]
+                            ) -> tuple[ResidualSettings, list[tuple[str, dict[str, Any]]]]:
+    """The residual settings (``--params residual:`` > the ``ResidualStart`` callback entry > a
+    ``residual:`` key) and the other callback entries."""
+    callbacks = parse_callbacks(overrides["callback"] if "callback" in overrides else hp.get("callback"))
+    entries = [kw for name, kw in callbacks if name == RESIDUAL_CALLBACK]
+    others = [(name, kw) for name, kw in callbacks if name != RESIDUAL_CALLBACK]
+    if len(entries) > 1:
+        raise ValueError(f"callback: {RESIDUAL_CALLBACK} is listed {len(entries)} times; keep one")
+    if "residual" in overrides:
+        return ResidualSettings.parse(overrides["residual"]), others
+    if entries and "residual" in hp:
+        raise ValueError(f"the residual start is set twice (residual: and callback: {RESIDUAL_CALLBACK}); keep one")
+    if entries:
+        return ResidualSettings.parse(entries[0], where=RESIDUAL_CALLBACK), others
+    return ResidualSettings.parse(hp.get("residual")), others
 
 
 @dataclass
@@ -308,6 +390,7 @@ class AgentSpec:
     env_kwargs: dict[str, Any]
     residual: ResidualSettings
     model_kwargs: dict[str, Any]        # the remaining SB3 constructor kwargs
+    callbacks: list[tuple[str, dict[str, Any]]] = field(default_factory=list)  # other callback entries
     eval_freq: int | None = None
     eval_episodes: int | None = None
     checkpoint_freq: int | None = None
@@ -327,11 +410,7 @@ def build_spec(algo: str, hp: Mapping[str, Any], overrides: Mapping[str, Any] | 
     valid = [p for p in inspect.signature(cls.__init__).parameters if p not in ("self", "policy", "env")]
     unknown = [k for k in rest if k not in valid]
     if unknown:
-        hints = []
-        for k in unknown:
-            close = difflib.get_close_matches(k, valid + list(SCRIPT_KEYS), n=1)
-            hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
-        raise ValueError(f"{algo}: unknown hyperparameter(s) {', '.join(hints)}")
+        raise ValueError(f"{algo}: unknown hyperparameter(s) {quote_with_hints(unknown, valid + list(SCRIPT_KEYS))}")
     for key in ("learning_rate", "clip_range", "clip_range_vf"):
         if key in rest:
             rest[key] = _schedule(rest[key], key)
@@ -346,6 +425,7 @@ def build_spec(algo: str, hp: Mapping[str, Any], overrides: Mapping[str, Any] | 
     env_kwargs = raw.get("env_kwargs") or {}
     if not isinstance(env_kwargs, Mapping):
         raise ValueError(f"env_kwargs must be a mapping, got {env_kwargs!r}")
+    residual, callbacks = _residual_and_callbacks(hp, overrides or {})
     policy = raw.get("policy", "MlpPolicy")
     if not isinstance(policy, str):
         raise ValueError(f"policy must be a policy name such as MlpPolicy, got {policy!r}")
@@ -355,8 +435,7 @@ def build_spec(algo: str, hp: Mapping[str, Any], overrides: Mapping[str, Any] | 
         normalize=parse_normalize(raw.get("normalize"), rest.get("gamma", 0.99)),
         n_envs=_positive_int(raw.get("n_envs", 1), "n_envs"),
         noise_type=noise_type, noise_std=float(raw.get("noise_std", 0.1)),
-        env_kwargs=dict(env_kwargs), residual=ResidualSettings.parse(raw.get("residual")),
-        model_kwargs=rest,
+        env_kwargs=dict(env_kwargs), residual=residual, model_kwargs=rest, callbacks=callbacks,
         eval_freq=_optional_int(raw.get("eval_freq"), "eval_freq"),
         eval_episodes=_optional_int(raw.get("eval_episodes"), "eval_episodes"),
         checkpoint_freq=_optional_int(raw.get("checkpoint_freq"), "checkpoint_freq"),

@@ -20,6 +20,12 @@ updates follow a value function that has already seen the baseline's behaviour:
 SB3 still acts uniformly at random for ``learning_starts`` steps; keep that small for a residual
 (uniform residuals of up to ``residual_scale`` of the torque limit are exploration around the
 baseline the critic also needs to see) and put the rest of the warm-up into the burn-in.
+
+:class:`ResidualStart` is both as one SB3 callback, for RL Zoo (``callback:`` entry of the
+shipped ``configs/agents/*.yaml``, which RL Zoo builds by its dotted path); ``flexcapture train``
+reads the same entry and applies it itself (:func:`apply_residual_start` at model creation and
+:class:`ActorBurnInCallback`). :func:`actor_output_is_zero` tells whether a model's actor still
+is the zero residual (``flexcapture compare`` says so).
 """
 from __future__ import annotations
 
@@ -87,6 +93,50 @@ def zero_init_actor(model, log_std_init: float | None = DEFAULT_LOG_STD_INIT) ->
         raise ValueError(f"zero_init_actor: unsupported model {type(model).__name__}")
 
 
+def residual_log_std_init(model, settings) -> float | None:
+    """The initial log-std the residual start sets: ``settings.log_std_init``, or for SAC (whose
+    own initial std is ~1, the residual's full scale) ``DEFAULT_LOG_STD_INIT``."""
+    from stable_baselines3 import SAC
+
+    if settings.log_std_init is None and isinstance(model, SAC):
+        return DEFAULT_LOG_STD_INIT
+    return settings.log_std_init
+
+
+def apply_residual_start(model, settings) -> None:
+    """Zero the actor's output (with the initial log-std) if ``settings.zero_init_actor``."""
+    if settings.zero_init_actor:
+        zero_init_actor(model, log_std_init=residual_log_std_init(model, settings))
+
+
+def _actor_output_layer(model) -> th.nn.Linear:
+    from stable_baselines3 import PPO, SAC, TD3
+
+    if isinstance(model, (SAC, TD3)):
+        return _last_linear(model.actor.mu)
+    if isinstance(model, PPO):
+        return _last_linear(model.policy.action_net)
+    raise ValueError(f"unsupported model {type(model).__name__} (sac, td3 or ppo)")
+
+
+def actor_output_is_zero(model) -> bool:
+    """True when the actor's output layer (weights and bias) is exactly zero: its deterministic
+    action is then exactly 0 for every observation - in residual mode, the baseline itself (a
+    zero-initialised actor before its first optimizer step, e.g. during the burn-in or an
+    evaluation before the first update)."""
+    out = _actor_output_layer(model)
+    return bool(th.count_nonzero(out.weight) == 0 and th.count_nonzero(out.bias) == 0)
+
+
+def venv_is_residual(venv) -> bool:
+    """True when the first env of the VecEnv ``venv`` is a FlexCapture env in residual mode."""
+    try:
+        options = venv.get_attr("options", [0])[0]
+    except AttributeError:
+        return False
+    return getattr(options, "action_mode", None) == "residual"
+
+
 def max_abs_deterministic_action(model, observations: np.ndarray) -> float:
     """max |a| of the model's deterministic actions on a batch of (already normalised) observations."""
     actions, _ = model.predict(np.asarray(observations, dtype=np.float32), deterministic=True)
@@ -137,3 +187,61 @@ class ActorBurnInCallback(BaseCallback):
             if "step" in vars(opt):
                 del opt.step
         self._originals.clear()
+
+
+class ResidualStart(BaseCallback):
+    """The residual start as one callback (for RL Zoo's ``callback:`` entries; module docstring).
+
+    At the start of ``learn`` of a model that has made no gradient update yet (so never on a
+    trained or resumed model), in a FlexCapture env in residual mode: zero the actor's output
+    layer (:func:`apply_residual_start`); then, off-policy only, the critic trains alone for
+    ``actor_burn_in_steps`` gradient updates (:class:`ActorBurnInCallback`). In any other env it
+    does nothing (as ``flexcapture train``, which applies the residual start in residual mode only).
+
+    :param zero_init_actor: start the residual at a = 0 (the computed-torque baseline).
+    :param log_std_init: initial log-std of the residual's exploration (SAC default -2, PPO:
+        none, its ``policy_kwargs.log_std_init`` stays).
+    :param actor_burn_in_steps: gradient updates of the critic alone before the actor moves.
+    """
+
+    def __init__(self, zero_init_actor: bool = True, log_std_init: float | None = None,
+                 actor_burn_in_steps: int = 0, verbose: int = 0):
+        super().__init__(verbose)
+        from agents.hyperparams import RESIDUAL_CALLBACK, ResidualSettings
+
+        self.settings = ResidualSettings.parse({"zero_init_actor": zero_init_actor, "log_std_init": log_std_init,
+                                                "actor_burn_in_steps": actor_burn_in_steps},
+                                               where=RESIDUAL_CALLBACK)
+        self.burn_in: ActorBurnInCallback | None = None
+        self.applied = False
+
+    def _init_callback(self) -> None:
+        from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
+
+        if not venv_is_residual(self.training_env):
+            if self.verbose:
+                print("ResidualStart: the env is not a FlexCapture env in residual mode; nothing to do")
+            return
+        n_burn_in = self.settings.actor_burn_in_steps
+        if n_burn_in and not isinstance(self.model, OffPolicyAlgorithm):
+            raise ValueError(f"actor_burn_in_steps is for the off-policy algorithms (sac, td3), not "
+                             f"{type(self.model).__name__}")
+        if self.model._n_updates == 0 and not self.applied:
+            apply_residual_start(self.model, self.settings)
+            self.applied = True
+            if self.verbose:
+                print("ResidualStart: actor output zeroed (initial policy = the computed-torque baseline)")
+        if n_burn_in:
+            self.burn_in = ActorBurnInCallback(n_burn_in, verbose=self.verbose)
+            self.burn_in.init_callback(self.model)
+
+    def _on_training_start(self) -> None:
+        if self.burn_in is not None:
+            self.burn_in.on_training_start(self.locals, self.globals)
+
+    def _on_step(self) -> bool:
+        return self.burn_in.on_step() if self.burn_in is not None else True
+
+    def _on_training_end(self) -> None:
+        if self.burn_in is not None:
+            self.burn_in.on_training_end()

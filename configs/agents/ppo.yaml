@@ -1,4 +1,5 @@
-# PPO hyperparameters, RL Zoo style (see sac.yaml and agents/hyperparams.py).
+# PPO hyperparameters in RL Zoo's format, read by flexcapture train and by RL Zoo
+# (see sac.yaml and agents/hyperparams.py).
 # Residual PPO: zero-initialised mean head (initial policy = the computed-torque baseline) and a
 # small initial std exp(log_std_init) of the residual's full scale; reward normalisation only
 # (the env already scales the observations to order one).
@@ -19,12 +20,10 @@ FlexCapture-v0:
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  residual:
-    zero_init_actor: true
-    log_std_init: -2.0
-  eval_freq: 20000
-  eval_episodes: 10
-  checkpoint_freq: 20000
+  callback:
+    - agents.residual.ResidualStart:
+        zero_init_actor: true
+        log_std_init: -2.0
 
 FlexCapturePaper-v0:
   n_timesteps: !!float 1e6
@@ -42,9 +41,19 @@ FlexCapturePaper-v0:
   ent_coef: 0.0
   vf_coef: 0.5
   max_grad_norm: 0.5
-  residual:
-    zero_init_actor: true
-    log_std_init: -2.0
-  eval_freq: 50000
-  eval_episodes: 10
-  checkpoint_freq: 50000
+  callback:
+    - agents.residual.ResidualStart:
+        zero_init_actor: true
+        log_std_init: -2.0
+
+# flexcapture train's evaluation and checkpoint schedule [environment steps]. RL Zoo does not
+# read this section (its command line has --eval-freq, --eval-episodes and --save-freq).
+flexcapture_train:
+  FlexCapture-v0:
+    eval_freq: 20000
+    eval_episodes: 10
+    checkpoint_freq: 20000
+  FlexCapturePaper-v0:
+    eval_freq: 50000
+    eval_episodes: 10
+    checkpoint_freq: 50000

@@ -1,6 +1,10 @@
-# SAC hyperparameters, RL Zoo style: top-level key = env id, values = SB3 SAC kwargs plus the
-# training script's keys (n_timesteps, policy, policy_kwargs, normalize, n_envs, env_kwargs,
-# residual, eval_freq, eval_episodes, checkpoint_freq) - see agents/hyperparams.py.
+# SAC hyperparameters in RL Zoo's format: top-level key = env id, values = SB3 SAC kwargs plus
+# the keys RL Zoo's loader consumes (n_timesteps, policy, policy_kwargs, normalize, n_envs,
+# env_kwargs, callback) - see agents/hyperparams.py. Both `flexcapture train` and RL Zoo read it:
+#   python -m rl_zoo3.train --algo sac --env FlexCapture-v0 --gym-packages flexcapture_env \
+#       --conf-file configs/agents/sac.yaml
+# The residual start is the callback agents.residual.ResidualStart; flexcapture train's
+# evaluation / checkpoint schedule is the flexcapture_train section at the end.
 #
 # Residual SAC on top of the computed-torque baseline (action_mode "residual", the env default):
 # the actor's output layer starts at zero (initial policy = the baseline) with a small exploration
@@ -37,13 +41,11 @@ FlexCapture-v0:
   train_freq: 1
   gradient_steps: 1
   ent_coef: auto_0.01
-  residual:
-    zero_init_actor: true
-    log_std_init: -2.0
-    actor_burn_in_steps: 5000
-  eval_freq: 10000
-  eval_episodes: 10
-  checkpoint_freq: 10000
+  callback:
+    - agents.residual.ResidualStart:
+        zero_init_actor: true
+        log_std_init: -2.0
+        actor_burn_in_steps: 5000
 
 # 2 ms control period: ~5x more steps per episode than FlexCapture-v0, so a longer horizon.
 FlexCapturePaper-v0:
@@ -60,10 +62,20 @@ FlexCapturePaper-v0:
   train_freq: 1
   gradient_steps: 1
   ent_coef: auto_0.01
-  residual:
-    zero_init_actor: true
-    log_std_init: -2.0
-    actor_burn_in_steps: 10000
-  eval_freq: 25000
-  eval_episodes: 10
-  checkpoint_freq: 25000
+  callback:
+    - agents.residual.ResidualStart:
+        zero_init_actor: true
+        log_std_init: -2.0
+        actor_burn_in_steps: 10000
+
+# flexcapture train's evaluation and checkpoint schedule [environment steps]. RL Zoo does not
+# read this section (its command line has --eval-freq, --eval-episodes and --save-freq).
+flexcapture_train:
+  FlexCapture-v0:
+    eval_freq: 10000
+    eval_episodes: 10
+    checkpoint_freq: 10000
+  FlexCapturePaper-v0:
+    eval_freq: 25000
+    eval_episodes: 10
+    checkpoint_freq: 25000

@@ -1,4 +1,5 @@
-# TD3 hyperparameters, RL Zoo style (see sac.yaml and agents/hyperparams.py).
+# TD3 hyperparameters in RL Zoo's format, read by flexcapture train and by RL Zoo
+# (see sac.yaml and agents/hyperparams.py).
 # Residual TD3: zero-initialised actor output (initial policy = the computed-torque baseline),
 # Gaussian exploration noise of 0.1 of the residual's full scale, the critic trains alone for
 # actor_burn_in_steps gradient steps before the actor moves.
@@ -21,12 +22,10 @@ FlexCapture-v0:
   target_noise_clip: 0.3
   noise_type: normal
   noise_std: 0.1
-  residual:
-    zero_init_actor: true
-    actor_burn_in_steps: 5000
-  eval_freq: 10000
-  eval_episodes: 10
-  checkpoint_freq: 10000
+  callback:
+    - agents.residual.ResidualStart:
+        zero_init_actor: true
+        actor_burn_in_steps: 5000
 
 FlexCapturePaper-v0:
   n_timesteps: !!float 3e5
@@ -46,9 +45,19 @@ FlexCapturePaper-v0:
   target_noise_clip: 0.3
   noise_type: normal
   noise_std: 0.1
-  residual:
-    zero_init_actor: true
-    actor_burn_in_steps: 10000
-  eval_freq: 25000
-  eval_episodes: 10
-  checkpoint_freq: 25000
+  callback:
+    - agents.residual.ResidualStart:
+        zero_init_actor: true
+        actor_burn_in_steps: 10000
+
+# flexcapture train's evaluation and checkpoint schedule [environment steps]. RL Zoo does not
+# read this section (its command line has --eval-freq, --eval-episodes and --save-freq).
+flexcapture_train:
+  FlexCapture-v0:
+    eval_freq: 10000
+    eval_episodes: 10
+    checkpoint_freq: 10000
+  FlexCapturePaper-v0:
+    eval_freq: 25000
+    eval_episodes: 10
+    checkpoint_freq: 25000
