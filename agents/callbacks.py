@@ -15,6 +15,9 @@
   force, base attitude, ...) of the training episodes to TensorBoard under ``episode/``.
 * :class:`StopOnSignal` with :func:`graceful_signals`: SIGINT / SIGTERM stop the training at the
   next step boundary (so the caller can write a final checkpoint); a second signal aborts.
+* :class:`StopAtTimesteps`: stop at the run's total number of environment steps (SB3 itself
+  finishes the last PPO rollout, which overshoots a total that is not a whole number of rollouts
+  from the start, e.g. after a resume from a checkpoint in the middle of a rollout).
 """
 from __future__ import annotations
 
@@ -249,6 +252,30 @@ class StopOnSignal(BaseCallback):
 
     def _on_step(self) -> bool:
         return self.flag.get("signal") is None
+
+
+class StopAtTimesteps(BaseCallback):
+    """Stop an on-policy (PPO) run once ``model.num_timesteps`` reaches ``total`` (environment steps).
+
+    SB3 finishes the rollout it is in (``n_steps`` x ``n_envs`` steps), so a total that is not a
+    whole number of rollouts from the start overshoots, by up to a rollout (e.g. after resuming
+    from a checkpoint written in the middle of a rollout). This stops at the step that reaches
+    ``total`` (the first multiple of ``n_envs`` steps from the start that is >= ``total``); the
+    partial rollout is then not learned from; at the last step of a full rollout it lets SB3 train.
+    Off-policy runs (one step of all envs per collection) already end there: nothing to do.
+    """
+
+    def __init__(self, total: int):
+        super().__init__()
+        self.total = int(total)
+
+    def _on_step(self) -> bool:
+        from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
+
+        if self.num_timesteps < self.total or not isinstance(self.model, OnPolicyAlgorithm):
+            return True
+        # locals of OnPolicyAlgorithm.collect_rollouts: n_steps = steps done before this one
+        return self.locals["n_steps"] + 1 >= self.locals["n_rollout_steps"]  # False stops here
 
 
 @contextlib.contextmanager

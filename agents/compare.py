@@ -106,6 +106,23 @@ def markdown_table(names: list[str], summaries: dict[str, dict], diffs: dict[str
     return "\n".join(lines) + "\n"
 
 
+def is_initial_residual(agent) -> bool:
+    """True when ``agent`` is a residual policy whose actor output is still exactly zero: it flies
+    the computed-torque baseline itself (``agents.residual.actor_output_is_zero``)."""
+    from agents.residual import actor_output_is_zero, is_residual_env
+
+    return is_residual_env(agent.env_id, agent.env_kwargs) and actor_output_is_zero(agent.model)
+
+
+def initial_policy_note(name: str, agent) -> str:
+    """The note under the table for a policy that is the initial (zero-residual) one."""
+    return (f"NOTE: {name} ({agent.path}) is the initial policy: its actor's output layer is exactly zero "
+            f"({agent.model._n_updates} gradient updates, none of them moved the actor), so it flies the "
+            f"computed-torque baseline and its differences to the baseline are zero. The model was saved "
+            f"before the actor's first update (an evaluation before learning_starts or during the actor "
+            f"burn-in picked it as the best): compare final_model.zip or a later checkpoint, or train longer.")
+
+
 # ------------------------------------------------------------------------------ plots
 def plot_metrics(path: Path, names: list[str], summaries: dict[str, dict]) -> None:
     import matplotlib
@@ -186,7 +203,7 @@ def _same_episodes(episodes: dict[str, list[dict]]) -> bool:
 
 def run_compare(args) -> int:
     _check_counts(args.episodes, args.n_jobs)
-    set_torch_threads(1)
+    set_torch_threads(args.threads)
     if args.plot_episode is not None and not 0 <= args.plot_episode < args.episodes:
         raise ValueError(f"--plot-episode must be in 0..{args.episodes - 1}, got {args.plot_episode}")
     extra = _kwargs(args.env_kwargs)
@@ -218,6 +235,7 @@ def run_compare(args) -> int:
     if not is_residual_env(agent.env_id, baseline_kwargs):
         raise ValueError(f"compare needs a FlexCapture env (the baseline is its zero residual); the model's env "
                          f"is {agent.env_id}")
+    initial = [nm for nm, a in zip(names[1:], agents) if is_initial_residual(a)]
     print(f"comparing on {agent.env_id}, {args.episodes} episodes (seeds {seeds[0]}..{seeds[-1]}): "
           + ", ".join(names))
     jobs = {"baseline": (EpisodeJob(agent.env_id, baseline_kwargs, agent.max_episode_steps, None, None, seeds,
@@ -232,6 +250,8 @@ def run_compare(args) -> int:
     diffs = {nm: paired_differences(episodes["baseline"], episodes[nm]) for nm in names[1:]}
     same = _same_episodes(episodes)
     table = markdown_table(names, summaries, diffs, args.episodes, args.seed)
+    for nm in initial:
+        table += "\n" + initial_policy_note(nm, dict(zip(names[1:], agents))[nm]) + "\n"
     if not same:
         table += "\nWARNING: the episode parameters differ between controllers (not the same episodes).\n"
     print()
@@ -243,7 +263,7 @@ def run_compare(args) -> int:
               for nm, eps in episodes.items()}
     write_json(out / "compare.json", {
         "env_id": agent.env_id, "seed": args.seed, "episodes": args.episodes, "confidence": CONFIDENCE,
-        "interval": args.ci, "same_episodes": same,
+        "interval": args.ci, "same_episodes": same, "initial_policy": initial,
         "controllers": {"baseline": {"env_kwargs": baseline_kwargs, "action": "zero residual"},
                         **{nm: {"model": str(a.path), "algo": a.algo, "env_kwargs": a.env_kwargs}
                            for nm, a in zip(names[1:], agents)}},

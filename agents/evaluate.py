@@ -35,7 +35,14 @@ from typing import Any, Callable
 import numpy as np
 
 from agents import hyperparams as hpmod
-from agents.train import RUN_FILE, check_env_id, make_env, set_torch_threads
+from agents.train import (
+    NO_EPISODE_CAP,
+    RUN_FILE,
+    check_env_id,
+    check_max_episode_steps,
+    make_env,
+    set_torch_threads,
+)
 
 #: (key in the summary, label, source in the episode record, scale for the table, unit)
 METRICS = (
@@ -215,10 +222,19 @@ def load_agent(model_path: str | Path, algo: str | None = None, env_id: str | No
         else:
             raise FileNotFoundError(f"model file {str(model_path)!r} not found")
     run = find_run(path)
+    try:
+        held = detect_algo(path)
+    except ValueError:
+        if not algo:
+            raise
+        held = None  # cannot tell from the file: trust --algo
     if algo:
         algo = hpmod.check_algo(algo)
+        if held is not None and held != algo:
+            raise ValueError(f"{path} holds a {held.upper()} model, not {algo.upper()}: pass --algo {held} or "
+                             f"leave --algo out (it is read from the file)")
     else:
-        algo = detect_algo(path)
+        algo = held
     stats = vecnormalize_path(path)
     normalizer = None
     if stats.is_file():
@@ -233,13 +249,14 @@ def load_agent(model_path: str | Path, algo: str | None = None, env_id: str | No
     same_env = run_env is not None and hpmod.strip_module(env) == hpmod.strip_module(run_env)
     kwargs = dict((run or {}).get("env_kwargs") or {}) if same_env else {}
     kwargs.update(env_kwargs or {})
-    steps = max_episode_steps if max_episode_steps is not None else (run or {}).get("max_episode_steps")
+    steps = check_max_episode_steps(max_episode_steps if max_episode_steps is not None
+                                    else (run or {}).get("max_episode_steps") or None)
     cls = hpmod.algo_class(algo)
     try:
         model = cls.load(str(path), device="cpu")
     except (ValueError, KeyError, RuntimeError) as err:
         raise ValueError(f"{path}: cannot load as {algo}: {err}") from None
-    return Agent(path, algo, model, normalizer, env, kwargs, steps or None, run)
+    return Agent(path, algo, model, normalizer, env, kwargs, steps, run)
 
 
 # ------------------------------------------------------------------------------ episodes
@@ -407,13 +424,20 @@ def _check_counts(episodes: int, n_jobs: int) -> None:
         raise ValueError(f"--n-jobs must be >= 1, got {n_jobs}")
 
 
+def cap_note(max_episode_steps: int | None) -> str:
+    """``", capped at N steps"`` / ``", no step cap"`` / ``""`` (the env's registered cap)."""
+    if max_episode_steps is None:
+        return ""
+    return ", no step cap" if max_episode_steps == NO_EPISODE_CAP else f", capped at {max_episode_steps} steps"
+
+
 def run_evaluate(args) -> int:
     _check_counts(args.episodes, args.n_jobs)
-    set_torch_threads(1)
+    set_torch_threads(args.threads)
     agent = load_agent(args.model, args.algo, args.env, _kwargs(args.env_kwargs), args.max_episode_steps)
     seeds = [args.seed + i for i in range(args.episodes)]
     print(f"evaluating {agent.path} ({agent.label}) on {agent.env_id}, {args.episodes} episodes, seeds "
-          f"{seeds[0]}..{seeds[-1]}" + (f", capped at {agent.max_episode_steps} steps" if agent.max_episode_steps else ""))
+          f"{seeds[0]}..{seeds[-1]}" + cap_note(agent.max_episode_steps))
     episodes = run_episodes(agent_job(agent, seeds), args.n_jobs, agent)
     summary = summarize(episodes, args.ci, seed=args.seed)
     print(summary_table(summary))
@@ -436,10 +460,14 @@ def add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env-kwargs", nargs="+", action="extend", default=None, metavar="KEY:VALUE",
                    help="gym.make kwargs on top of the run's (e.g. randomize:false)")
     p.add_argument("--max-episode-steps", type=int, default=None,
-                   help="cap the episode length, 0 = no cap (default: the run's cap, normally none)")
+                   help=f"cap the episode length, {NO_EPISODE_CAP} = no cap (default: the run's cap, else the "
+                        f"env's registered one)")
     p.add_argument("--ci", choices=("t", "bootstrap"), default="t",
                    help="95 %% interval of the means: Student t (default) or percentile bootstrap")
     p.add_argument("--n-jobs", type=int, default=1, help="worker processes for the episodes (default 1)")
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch threads of this process (default 1, the fast setting for these small networks; "
+                        "workers always use 1)")
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:

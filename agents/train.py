@@ -20,9 +20,16 @@ Everything lands in ``--out`` (``runs/`` is git-ignored):
 ``--resume`` continues the run in ``--out`` from its latest complete checkpoint (model,
 VecNormalize statistics, replay buffer) with the stored settings, keeps counting steps
 (``reset_num_timesteps=False``) and trains the remaining ``--timesteps`` (default: the stored
-total; pass a larger value to extend a finished run). SIGINT (Ctrl-C) or SIGTERM stops at the next
+total; pass a larger value to extend a finished run). Every session stops at the total (PPO in
+the middle of a rollout if need be: ``agents.callbacks.StopAtTimesteps``; with ``--n-envs`` N at
+the first multiple of N steps that reaches it); ``run.json``'s ``wall_time_s`` and the final
+line give the training time summed over the sessions. SIGINT (Ctrl-C) or SIGTERM stops at the next
 step, saves a checkpoint and exits with status 130; after ``kill -9`` the run resumes from its
 last periodic checkpoint.
+
+The env kwargs are checked in this process (by building the evaluation env) before any
+``SubprocVecEnv`` worker starts and before ``--out`` is created: a bad one is a one-line error
+and leaves no directory behind.
 
 Frequencies (``--eval-freq``, ``--checkpoint-freq``) count environment steps, whatever
 ``--n-envs``. Hyperparameters: ``agents.hyperparams`` (``--params key:value`` overrides entries,
@@ -32,7 +39,6 @@ from __future__ import annotations
 
 import argparse
 import datetime as _dt
-import difflib
 import importlib
 import json
 import multiprocessing
@@ -51,6 +57,7 @@ import numpy as np
 
 from agents import hyperparams as hpmod
 from agents.hyperparams import ALGOS, OFF_POLICY
+from flexcapture_env.naming import did_you_mean
 
 RUN_FILE = "run.json"
 CHECKPOINT_DIR = "checkpoints"
@@ -85,8 +92,7 @@ def check_env_id(env_id: str) -> str:
         except ImportError as err:
             raise ValueError(f"unknown env id {env_id!r}: cannot import module {module!r} ({err})") from None
     if name not in gym.registry:
-        close = difflib.get_close_matches(name, list(gym.registry), n=1)
-        hint = f" (did you mean {close[0]!r}?)" if close else ""
+        hint = did_you_mean(name, list(gym.registry))
         flex = ", ".join(k for k in gym.registry if k.startswith("FlexCapture"))
         raise ValueError(f"unknown env id {env_id!r}{hint}; FlexCapture ids: {flex or '(not registered)'}")
     return env_id
@@ -108,12 +114,27 @@ class EpisodeMetrics(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
 
+#: ``max_episode_steps`` that removes the TimeLimit (Gymnasium's convention in ``gym.make``)
+NO_EPISODE_CAP = -1
+
+
+def check_max_episode_steps(value: int | None) -> int | None:
+    """``value`` if it is None (the registered cap), -1 (no cap) or >= 1, else ValueError."""
+    if value is None:
+        return None
+    if isinstance(value, bool) or int(value) != value or not (value == NO_EPISODE_CAP or value >= 1):
+        raise ValueError(f"--max-episode-steps must be >= 1, or {NO_EPISODE_CAP} for no cap, got {value!r}")
+    return int(value)
+
+
 def make_env(env_id: str, env_kwargs: dict | None = None, max_episode_steps: int | None = None) -> gym.Env:
-    """``gym.make(env_id, **env_kwargs)`` (+ ``max_episode_steps``), wrapped in :class:`EpisodeMetrics`."""
+    """``gym.make(env_id, **env_kwargs)`` (+ ``max_episode_steps``: None = the registered cap,
+    -1 = none), wrapped in :class:`EpisodeMetrics`."""
     ensure_registered()
     kwargs = dict(env_kwargs or {})
-    if max_episode_steps:
-        kwargs["max_episode_steps"] = int(max_episode_steps)
+    max_episode_steps = check_max_episode_steps(max_episode_steps)
+    if max_episode_steps is not None:
+        kwargs["max_episode_steps"] = max_episode_steps
     try:
         env = gym.make(env_id, **kwargs)
     except TypeError as err:  # unknown kwarg of the env (gymnasium appends where it came from)
@@ -232,7 +253,7 @@ def _action_noise(spec: hpmod.AgentSpec, n_actions: int):
 def build_model(spec: hpmod.AgentSpec, venv, seed: int, tensorboard_log: str | None, residual: bool,
                 verbose: int = 1):
     """The SB3 model of ``spec`` on ``venv``; with ``residual`` the actor starts at a = 0."""
-    from agents.residual import DEFAULT_LOG_STD_INIT, zero_init_actor
+    from agents.residual import apply_residual_start
 
     cls = hpmod.algo_class(spec.algo)
     kwargs = dict(spec.model_kwargs)
@@ -243,11 +264,8 @@ def build_model(spec: hpmod.AgentSpec, venv, seed: int, tensorboard_log: str | N
                     tensorboard_log=tensorboard_log, verbose=verbose, device="cpu", **kwargs)
     except (TypeError, AssertionError, KeyError) as err:
         raise ValueError(f"{spec.algo}: bad hyperparameters: {err}") from None
-    if residual and spec.residual.zero_init_actor:
-        log_std = spec.residual.log_std_init
-        if log_std is None and spec.algo == "sac":
-            log_std = DEFAULT_LOG_STD_INIT
-        zero_init_actor(model, log_std_init=log_std)
+    if residual:
+        apply_residual_start(model, spec.residual)
     return model
 
 
@@ -323,7 +341,7 @@ def _resolve_settings(args) -> tuple[dict, bool]:
         "eval_freq": args.eval_freq if args.eval_freq is not None else spec.eval_freq,
         "eval_episodes": args.eval_episodes if args.eval_episodes is not None else spec.eval_episodes,
         "checkpoint_freq": args.checkpoint_freq if args.checkpoint_freq is not None else spec.checkpoint_freq,
-        "max_episode_steps": args.max_episode_steps,
+        "max_episode_steps": check_max_episode_steps(args.max_episode_steps),
     }
     for key, default in (("eval_freq", DEFAULT_EVAL_FREQ), ("eval_episodes", DEFAULT_EVAL_EPISODES),
                          ("checkpoint_freq", DEFAULT_CHECKPOINT_FREQ)):
@@ -341,8 +359,8 @@ def run_train(args) -> int:
     from stable_baselines3.common.utils import set_random_seed
 
     from agents.callbacks import (CheckpointSaver, EpisodeMetricsCallback, SaveBestModel,
-                                  SeededEvalCallback, StopOnSignal, graceful_signals, latest_checkpoint,
-                                  save_model_files)
+                                  SeededEvalCallback, StopAtTimesteps, StopOnSignal, graceful_signals,
+                                  latest_checkpoint, save_model_files)
     from agents.residual import ActorBurnInCallback, is_residual_env
 
     set_torch_threads(args.threads)
@@ -354,6 +372,7 @@ def run_train(args) -> int:
     residual = is_residual_env(env_id, env_kwargs)
     if spec.residual.actor_burn_in_steps and algo not in OFF_POLICY:
         raise ValueError(f"residual.actor_burn_in_steps is for the off-policy algorithms (sac, td3), not {algo}")
+    extra_callbacks = build_callbacks(spec.callbacks)  # the file's other callback entries
     n_envs, total = int(run["n_envs"]), int(run["total_timesteps"])
     vec_env = args.vec_env or ("subproc" if n_envs > 1 else "dummy")
     ckpt_dir = out / CHECKPOINT_DIR
@@ -365,7 +384,6 @@ def run_train(args) -> int:
         print(f"{out}: already at {start_steps} of {total} steps; nothing to do (pass a larger --timesteps to extend)")
         return 0
 
-    out.mkdir(parents=True, exist_ok=True)
     run.setdefault("command", reproduce_command(run))
     run.setdefault("created", _now())
     run["versions"] = versions()
@@ -384,10 +402,16 @@ def run_train(args) -> int:
     tb = str(out / "tb")
     verbose = args.verbose
     venv = eval_env = None
+    created = not out.exists()
+    started = False
     try:
+        # the eval env first: built in this process, it checks the env kwargs before any worker
+        # process starts (a bad kwarg in a SubprocVecEnv worker ends in a broken pipe) and before
+        # the run directory exists
+        eval_env = build_vec_env(env_id, 1, seed + EVAL_SEED_OFFSET, env_kwargs, run.get("max_episode_steps"))
+        out.mkdir(parents=True, exist_ok=True)
         venv = build_vec_env(env_id, n_envs, session_seed, env_kwargs, run.get("max_episode_steps"),
                              out / "monitor", vec_env)
-        eval_env = build_vec_env(env_id, 1, seed + EVAL_SEED_OFFSET, env_kwargs, run.get("max_episode_steps"))
         if ckpt is not None:
             print(f"resuming {out} from {ckpt.model.name} ({ckpt.steps} steps"
                   f"{', replay buffer' if ckpt.replay_buffer else ''}"
@@ -405,11 +429,12 @@ def run_train(args) -> int:
         run.setdefault("sessions", []).append(session)
         run["status"] = "running"
         write_run(out, run)
+        started = True
 
         saver = CheckpointSaver(ckpt_dir, run["checkpoint_freq"], save_replay_buffer=algo in OFF_POLICY,
                                 verbose=verbose)
         flag: dict[str, Any] = {}
-        callbacks = [saver, EpisodeMetricsCallback(), StopOnSignal(flag)]
+        callbacks = [saver, EpisodeMetricsCallback(), StopOnSignal(flag), StopAtTimesteps(total)]
         if run["eval_freq"] > 0 and run["eval_episodes"] > 0:
             callbacks.append(SeededEvalCallback(
                 eval_env, eval_seed=seed + EVAL_SEED_OFFSET, eval_freq_steps=run["eval_freq"],
@@ -418,6 +443,7 @@ def run_train(args) -> int:
                 deterministic=True, verbose=verbose, warn=False))
         if residual and spec.residual.actor_burn_in_steps and algo in OFF_POLICY:
             callbacks.append(ActorBurnInCallback(spec.residual.actor_burn_in_steps, verbose=verbose))
+        callbacks += extra_callbacks
 
         # a SubprocVecEnv for training and a DummyVecEnv for evaluation are fine (same wrappers)
         warnings.filterwarnings("ignore", message="Training and eval env are not of the same type")
@@ -434,19 +460,60 @@ def run_train(args) -> int:
         session.update(ended=_now(), to_timesteps=int(model.num_timesteps), wall_time_s=round(wall, 3),
                        steps_per_s=round((model.num_timesteps - start_steps) / max(wall, 1e-9), 2),
                        status="interrupted" if interrupted else "finished")
-        run.update(status=session["status"], num_timesteps=int(model.num_timesteps), last_checkpoint=str(final.model))
+        total_wall, unmeasured = sessions_wall_time(run["sessions"])
+        run.update(status=session["status"], num_timesteps=int(model.num_timesteps), last_checkpoint=str(final.model),
+                   wall_time_s=round(total_wall, 3))
         write_run(out, run)
+    except BaseException:
+        if created and not started:  # the run never started: leave no empty run directory behind
+            _remove_unstarted(out)
+        raise
     finally:
         for env in (venv, eval_env):
             if env is not None:
                 env.close()
+    n_sessions = len(run["sessions"])
+    timing = f"{wall:.1f} s" if n_sessions == 1 else \
+        (f"{total_wall:.1f} s over {n_sessions} sessions (this one: {model.num_timesteps - start_steps} steps in "
+         f"{wall:.1f} s{f'; {unmeasured} killed session(s) not timed' if unmeasured else ''})")
     if interrupted:
-        print(f"interrupted at {model.num_timesteps} of {total} steps; checkpoint {final.model}\n"
+        print(f"interrupted at {model.num_timesteps} of {total} steps after {timing}; checkpoint {final.model}\n"
               f"continue with: flexcapture train --resume --out {shlex.quote(str(out))}")
         return INTERRUPTED_EXIT
-    print(f"finished {model.num_timesteps} steps in {wall:.1f} s -> {out / 'final_model.zip'}"
+    print(f"finished {model.num_timesteps} steps in {timing} -> {out / 'final_model.zip'}"
           f"{' and ' + str(out / 'best_model.zip') if (out / 'best_model.zip').is_file() else ''}")
     return 0
+
+
+def sessions_wall_time(sessions: list[dict]) -> tuple[float, int]:
+    """Training wall time [s] summed over the run's sessions, and how many sessions have none (a
+    killed process records no time; the steps it made after its last checkpoint are redone)."""
+    timed = [float(s["wall_time_s"]) for s in sessions if s.get("wall_time_s") is not None]
+    return sum(timed), len(sessions) - len(timed)
+
+
+def _remove_unstarted(out: Path) -> None:
+    """Remove ``out`` (created by this attempt) unless it holds a run record."""
+    import shutil
+
+    if out.is_dir() and not (out / RUN_FILE).exists():
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def build_callbacks(entries: list[tuple[str, dict]]) -> list:
+    """The hyperparameter file's other ``callback`` entries, built by dotted path as RL Zoo does."""
+    out = []
+    for name, kwargs in entries:
+        module, _, cls_name = name.rpartition(".")
+        try:
+            cls = getattr(importlib.import_module(module), cls_name)
+        except (ImportError, AttributeError) as err:
+            raise ValueError(f"callback {name}: cannot import it ({err})") from None
+        try:
+            out.append(cls(**kwargs))
+        except TypeError as err:
+            raise ValueError(f"callback {name}: {err}") from None
+    return out
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -475,7 +542,8 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--checkpoint-freq", type=int, default=None,
                    help=f"checkpoint every N env steps (default {DEFAULT_CHECKPOINT_FREQ})")
     p.add_argument("--max-episode-steps", type=int, default=None,
-                   help="cap the episode length (gym.make max_episode_steps; for quick tests)")
+                   help=f"cap the episode length (gym.make max_episode_steps, e.g. 50 for quick tests; "
+                        f"{NO_EPISODE_CAP} = no cap; default: the env's registered cap)")
     p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
     p.add_argument("--verbose", type=int, default=1, choices=(0, 1, 2), help="SB3 verbosity (default 1)")
     p.add_argument("--no-progress-bar", action="store_true", help="no progress bar")

@@ -136,6 +136,70 @@ def test_residual_policy_starts_at_the_baseline(algo):
         venv.close()
 
 
+def test_actor_output_is_zero_detects_the_initial_policy():
+    from agents.residual import actor_output_is_zero
+
+    raw = hp.load_hyperparams(hp.resolve_hyperparams_path("configs/agents/sac.yaml", "sac"), ENV)
+    spec = hp.build_spec("sac", raw, hp.parse_overrides(TINY["sac"]))
+    venv = build_vec_env(ENV, 1, 0, {}, CAP)
+    try:
+        model = build_model(spec, venv, seed=0, tensorboard_log=None, residual=True, verbose=0)
+        assert actor_output_is_zero(model)
+        import torch
+
+        with torch.no_grad():
+            model.actor.mu.bias[0] = 1e-12  # any nonzero entry: not the baseline any more
+        assert not actor_output_is_zero(model)
+        assert not actor_output_is_zero(build_model(spec, venv, 0, None, residual=False, verbose=0))
+    finally:
+        venv.close()
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo"])
+def test_residual_start_callback(algo):
+    """agents.residual.ResidualStart (RL Zoo's callback entry) does what flexcapture train does:
+    zeroes the actor at the start of learn, keeps SAC's actor still during the burn-in while the
+    critic trains; a no-op outside residual mode; burn-in refused for PPO."""
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    from agents.residual import ResidualStart, actor_output_is_zero
+
+    cls = {"sac": SAC, "ppo": PPO}[algo]
+    kw = {"sac": {"learning_starts": 20, "batch_size": 16, "buffer_size": 500},
+          "ppo": {"n_steps": 40, "batch_size": 20, "n_epochs": 1}}[algo]
+    for mode in ("residual", "torque"):
+        venv = build_vec_env(ENV, 1, 0, {"action_mode": mode}, CAP)
+        try:
+            model = cls("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}, **kw)
+            assert not actor_output_is_zero(model)
+            burn_in = 1000 if algo == "sac" else 0
+            critic_before = [p.clone() for p in (model.critic if algo == "sac" else model.policy.value_net).parameters()]
+            model.learn(40, callback=ResidualStart(log_std_init=-2.0, actor_burn_in_steps=burn_in))
+            assert model._n_updates > 0
+            critic_after = list((model.critic if algo == "sac" else model.policy.value_net).parameters())
+            assert any(not torch.equal(a, b) for a, b in zip(critic_before, critic_after))
+            if mode == "torque":
+                assert not actor_output_is_zero(model)
+            elif algo == "sac":
+                assert actor_output_is_zero(model)  # still in the burn-in
+                assert float(model.actor.log_std.bias.detach().mean()) == pytest.approx(-2.0)
+            else:
+                # log_std set by the start (SB3's own is 0); one PPO update then moved the zeroed mean head
+                assert float(model.policy.log_std.detach().mean()) == pytest.approx(-2.0, abs=0.05)
+                assert not actor_output_is_zero(model)
+        finally:
+            venv.close()
+    if algo == "ppo":
+        venv = build_vec_env(ENV, 1, 0, {}, CAP)
+        try:
+            model = PPO("MlpPolicy", venv, seed=0, device="cpu", **kw)
+            with pytest.raises(ValueError, match="off-policy"):
+                model.learn(40, callback=ResidualStart(actor_burn_in_steps=10))
+        finally:
+            venv.close()
+
+
 def test_no_zero_init_outside_residual_mode():
     raw = hp.load_hyperparams(hp.resolve_hyperparams_path(None, "td3"), ENV)
     spec = hp.build_spec("td3", raw, hp.parse_overrides(TINY["td3"]))
@@ -219,6 +283,42 @@ def test_interrupt_and_resume_continue_the_step_count(tmp_path, monkeypatch):
     assert read_run(out)["num_timesteps"] == 400 and model_steps(out / "final_model.zip") == 400
 
 
+def test_ppo_resume_stops_at_the_total(tmp_path, monkeypatch, capsys):
+    """A PPO run interrupted in the middle of a rollout resumes to exactly the total (SB3 alone
+    finishes the rollout it is in: 170 + 2 x 100 = 370 of 300) and reports the time of both
+    sessions; a run that ends on a rollout boundary still learns from its last rollout."""
+    from stable_baselines3 import PPO
+
+    from agents import callbacks
+
+    out = tmp_path / "ppo"
+    original = callbacks.EpisodeMetricsCallback._on_step
+
+    def interrupting(self):
+        if self.num_timesteps == 170:
+            signal.raise_signal(signal.SIGINT)
+        return original(self)
+
+    monkeypatch.setattr(callbacks.EpisodeMetricsCallback, "_on_step", interrupting)
+    assert main(train_args("ppo", out, 300, "--eval-freq", "0")) == 130
+    monkeypatch.setattr(callbacks.EpisodeMetricsCallback, "_on_step", original)
+    capsys.readouterr()
+    assert main(["train", "--resume", "--out", str(out), "--verbose", "0", "--no-progress-bar"]) == 0
+    printed = capsys.readouterr().out
+    run = read_run(out)
+    assert run["num_timesteps"] == 300 and model_steps(out / "final_model.zip") == 300
+    assert [(s["from_timesteps"], s["to_timesteps"]) for s in run["sessions"]] == [(0, 170), (170, 300)]
+    # rollouts of n_steps = 100 x 2 epochs: 0-100 learned, 100-170 cut; 170-270 learned, 270-300 cut
+    assert PPO.load(out / "final_model.zip", device="cpu")._n_updates == 2 * 2
+    walls = [s["wall_time_s"] for s in run["sessions"]]
+    assert run["wall_time_s"] == pytest.approx(sum(walls), abs=2e-3) and min(walls) > 0
+    assert f"finished 300 steps in {sum(walls):.1f} s over 2 sessions (this one: 130 steps in" in printed
+
+    fresh = tmp_path / "ppo_fresh"  # 300 = 3 whole rollouts: all three are learned from
+    assert main(train_args("ppo", fresh, 300, "--eval-freq", "0")) == 0
+    assert PPO.load(fresh / "final_model.zip", device="cpu")._n_updates == 3 * 2
+
+
 def test_incomplete_checkpoints_are_skipped(tmp_path):
     """A checkpoint without its manifest or with a missing file (killed while saving) is ignored."""
     d = tmp_path / "checkpoints"
@@ -270,6 +370,12 @@ def test_compare(sac_run, tmp_path, capsys):
     assert any(line.startswith("| capture success rate") for line in lines)
     data = json.loads((out / "compare.json").read_text())
     assert data["same_episodes"] is True
+    # best_model.zip is the initial (zero-residual) policy iff the evaluation at 150 steps picked
+    # it: its 100 gradient updates are all in the actor burn-in; final_model.zip is past it
+    with np.load(sac_run / "evaluations.npz") as ev:
+        best_at = int(ev["timesteps"][np.argmax(ev["results"].mean(axis=1))])  # SB3 keeps the first best
+    assert data["initial_policy"] == (["residual SAC"] if best_at == 150 else [])
+    assert ("is the initial policy" in table) == (best_at == 150)
     names = list(data["summary"])
     assert names[0] == "baseline" and len(names) == 3
     base = data["per_episode"]["baseline"]
@@ -279,7 +385,7 @@ def test_compare(sac_run, tmp_path, capsys):
         assert (out / name).stat().st_size > 0, name
 
 
-def test_compare_zero_residual_equals_baseline(tmp_path):
+def test_compare_zero_residual_equals_baseline(tmp_path, capsys):
     """A residual policy that has not moved (burn-in not over) flies exactly the baseline on the
     same seeded episodes: the comparison is paired episode by episode."""
     out = tmp_path / "sac0"
@@ -289,6 +395,10 @@ def test_compare_zero_residual_equals_baseline(tmp_path):
     data = json.loads((tmp_path / "cmp" / "compare.json").read_text())
     base, policy = data["per_episode"]["baseline"], data["per_episode"]["residual SAC"]
     assert policy == base
+    # and compare says why: the selected model is the initial (zero-residual) policy
+    assert data["initial_policy"] == ["residual SAC"]
+    assert "NOTE: residual SAC" in (tmp_path / "cmp" / "compare.md").read_text()
+    assert "is the initial policy" in capsys.readouterr().out
 
 
 # ------------------------------------------------------------------------------ CLI errors and help
@@ -301,18 +411,81 @@ def test_compare_zero_residual_equals_baseline(tmp_path):
     (["train", "--algo", "sac", "--params", "policy_kwargs:__import__('os')", "--out", "{tmp}/x"], "not allowed"),
     (["train", "--algo", "sac", "--env-kwargs", "actionmode:torque", "--timesteps", "10", "--out", "{tmp}/x"],
      "did you mean 'action_mode'"),
+    # several envs in worker processes: the env kwargs are checked in this process, before they start
+    (["train", "--algo", "ppo", "--n-envs", "2", "--vec-env", "subproc", "--env-kwargs", "residual_scal:0.1",
+      "--timesteps", "10", "--out", "{tmp}/x"],
+     "unknown keyword argument(s) 'residual_scal' (did you mean 'residual_scale'?)"),
+    (["train", "--algo", "sac", "--max-episode-steps", "0", "--out", "{tmp}/x"],
+     "--max-episode-steps must be >= 1, or -1 for no cap"),
+    (["evaluate", "--model", "{tmp}/ppo.zip", "--algo", "sac", "--episodes", "1"],
+     "holds a PPO model, not SAC: pass --algo ppo"),
     (["train", "--resume", "--out", "{tmp}/nothing"], "no run to resume"),
     (["train", "--out", "{tmp}/x"], "--algo is required"),
     (["evaluate", "--model", "{tmp}/missing.zip", "--episodes", "1"], "model file"),
     (["evaluate", "--model", "{tmp}/bad.zip", "--episodes", "1"], "not a Stable-Baselines3 model"),
     (["compare", "--model", "{tmp}/missing.zip"], "not found"),
 ])
-def test_cli_errors_are_one_line(argv, message, tmp_path, capsys):
+def test_cli_errors_are_one_line(argv, message, tmp_path, capsys, ppo_pendulum):
     (tmp_path / "bad.zip").write_text("not a zip")
+    (tmp_path / "ppo.zip").write_bytes(ppo_pendulum.read_bytes())
     assert main([a.replace("{tmp}", str(tmp_path)) for a in argv]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and err.startswith(f"flexcapture {argv[0]}: error:") and message in err
-    assert not (tmp_path / "x" / "run.json").exists()
+    assert not (tmp_path / "x").exists()  # a run that never started leaves no directory behind
+
+
+@pytest.fixture(scope="module")
+def ppo_pendulum(tmp_path_factory):
+    """An untrained SB3 PPO model file (Pendulum: no FlexCapture env needed to build it)."""
+    import gymnasium as gym
+    from stable_baselines3 import PPO
+
+    path = tmp_path_factory.mktemp("ppo") / "ppo.zip"
+    PPO("MlpPolicy", gym.make("Pendulum-v1"), n_steps=64, batch_size=32, device="cpu").save(path)
+    return path
+
+
+def test_evaluate_loads_the_algo_the_file_holds(ppo_pendulum):
+    from agents.evaluate import detect_algo
+
+    assert detect_algo(ppo_pendulum) == "ppo"
+    assert load_agent(ppo_pendulum, env_id=ENV).algo == "ppo"
+    assert load_agent(ppo_pendulum, algo="PPO", env_id=ENV).algo == "ppo"
+
+
+def test_max_episode_steps_minus_one_is_no_cap():
+    """-1 (train/evaluate help, the env docstring, gymnasium): no TimeLimit; None: the registered one."""
+    import gymnasium as gym
+
+    from agents.cli import build_parser
+    from agents.train import NO_EPISODE_CAP, make_env
+    from flexcapture_env.envs.capture_env import FlexCaptureEnv
+
+    def time_limit(env):
+        while isinstance(env, gym.Wrapper):
+            if isinstance(env, gym.wrappers.TimeLimit):
+                return env._max_episode_steps
+            env = env.env
+        return None
+
+    assert NO_EPISODE_CAP == -1 and "or -1 for none" in FlexCaptureEnv.__doc__
+    assert time_limit(make_env(ENV, {}, NO_EPISODE_CAP)) is None
+    assert time_limit(make_env(ENV, {}, 7)) == 7
+    assert time_limit(make_env(ENV)) == gym.spec(ENV).max_episode_steps
+    parser = build_parser()
+    for command in ("train", "evaluate", "compare"):
+        sub = parser._subparsers._group_actions[0].choices[command]
+        (action,) = [a for a in sub._actions if a.dest == "max_episode_steps"]
+        assert "-1 = no cap" in action.help, command
+
+
+@pytest.mark.parametrize("command", ["train", "evaluate", "compare"])
+def test_torch_threads_default_to_one(command):
+    from agents.cli import build_parser
+
+    sub = build_parser()._subparsers._group_actions[0].choices[command]
+    (action,) = [a for a in sub._actions if a.dest == "threads"]
+    assert action.default == 1
 
 
 def test_train_refuses_to_overwrite_a_run(sac_run, capsys):
