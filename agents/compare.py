@@ -19,6 +19,10 @@ are paired, the differences to the baseline are reported per episode pair (mean 
 paired t interval, and as a percentage of the baseline mean), which is much tighter than comparing
 two independent intervals.
 
+A residual policy whose actor output layer is still exactly zero (saved before the actor's first
+update, e.g. a ``best_model.zip`` from an evaluation during the burn-in) flies the baseline
+itself: the table gets a note saying so, and ``compare.json`` lists it under ``initial_policy``.
+
 Outputs (default ``<model dir>/compare``): ``compare.md`` (the markdown table), ``compare.json``
 (summaries, paired differences, every episode), ``compare.csv`` and ``compare_episodes.csv``,
 ``compare_metrics.png`` (a bar per controller and metric with its 95 % interval) and
