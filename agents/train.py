@@ -149,12 +149,52 @@ def _worker_init() -> None:
         signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
+#: ``--vec-env`` choices: the batched compiled core (``agents.vec_env``), SB3's DummyVecEnv, SubprocVecEnv
+VEC_ENVS = ("batched", "dummy", "subproc")
+
+
+def default_vec_env(env_id: str) -> str:
+    """``batched`` for a FlexCapture id (its robots in one compiled call per step), else ``dummy``."""
+    ensure_registered()
+    spec = gym.spec(env_id)
+    return "batched" if "FlexCaptureVectorEnv" in str(spec.vector_entry_point) else "dummy"
+
+
+def _free_monitor_path(monitor_dir: str | Path, stem: str) -> str:
+    """``<stem>.monitor.csv`` in ``monitor_dir``, or ``<stem>.<k>.monitor.csv`` with the first free k
+    (VecMonitor overwrites its file: a resumed run writes a new one, nothing is lost)."""
+    folder = Path(monitor_dir)
+    folder.mkdir(parents=True, exist_ok=True)
+    k, path = 0, folder / f"{stem}.monitor.csv"
+    while path.exists():
+        k += 1
+        path = folder / f"{stem}.{k}.monitor.csv"
+    return str(path)
+
+
 def build_vec_env(env_id: str, n_envs: int, seed: int, env_kwargs: dict | None = None,
                   max_episode_steps: int | None = None, monitor_dir: str | Path | None = None,
                   vec_env: str = "dummy"):
-    """A DummyVecEnv / SubprocVecEnv of Monitor-wrapped envs, seeded ``seed + rank``."""
+    """The training / evaluation VecEnv, seeded ``seed + rank``: the batched core under SB3's
+    VecMonitor (``vec_env="batched"``), or a DummyVecEnv / SubprocVecEnv of Monitor-wrapped envs."""
     from stable_baselines3.common.monitor import Monitor
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    if vec_env not in VEC_ENVS:
+        raise ValueError(f"vec_env must be one of {VEC_ENVS}, got {vec_env!r}")
+    if vec_env == "batched":
+        from agents.vec_env import BatchedVecEnv
+
+        ensure_registered()
+        steps = check_max_episode_steps(max_episode_steps)
+        try:
+            batched = BatchedVecEnv(env_id, n_envs, env_kwargs, steps)
+        except TypeError as err:  # an unknown env kwarg: one clean line, as make_env gives it
+            raise ValueError(f"{env_id}: {err}") from None
+        path = None if monitor_dir is None else _free_monitor_path(monitor_dir, "batched")
+        venv = VecMonitor(batched, filename=path)
+        venv.seed(seed)
+        return venv
 
     def factory(rank: int):
         def _init():
@@ -374,7 +414,7 @@ def run_train(args) -> int:
         raise ValueError(f"residual.actor_burn_in_steps is for the off-policy algorithms (sac, td3), not {algo}")
     extra_callbacks = build_callbacks(spec.callbacks)  # the file's other callback entries
     n_envs, total = int(run["n_envs"]), int(run["total_timesteps"])
-    vec_env = args.vec_env or ("subproc" if n_envs > 1 else "dummy")
+    vec_env = args.vec_env or default_vec_env(env_id)
     ckpt_dir = out / CHECKPOINT_DIR
     ckpt = latest_checkpoint(ckpt_dir) if resuming else None
     start_steps = ckpt.steps if ckpt is not None else 0
@@ -408,7 +448,9 @@ def run_train(args) -> int:
         # the eval env first: built in this process, it checks the env kwargs before any worker
         # process starts (a bad kwarg in a SubprocVecEnv worker ends in a broken pipe) and before
         # the run directory exists
-        eval_env = build_vec_env(env_id, 1, seed + EVAL_SEED_OFFSET, env_kwargs, run.get("max_episode_steps"))
+        # the same wrappers as the training env (EvalCallback syncs VecNormalize through them)
+        eval_env = build_vec_env(env_id, 1, seed + EVAL_SEED_OFFSET, env_kwargs, run.get("max_episode_steps"),
+                                 vec_env="batched" if vec_env == "batched" else "dummy")
         out.mkdir(parents=True, exist_ok=True)
         venv = build_vec_env(env_id, n_envs, session_seed, env_kwargs, run.get("max_episode_steps"),
                              out / "monitor", vec_env)
@@ -533,8 +575,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, required=True, help="run directory, e.g. runs/sac_residual")
     p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     p.add_argument("--n-envs", type=int, default=None, help="parallel envs (default: the file's n_envs or 1)")
-    p.add_argument("--vec-env", choices=("dummy", "subproc"), default=None,
-                   help="vectorisation (default: dummy for 1 env, subproc for more)")
+    p.add_argument("--vec-env", choices=VEC_ENVS, default=None,
+                   help="vectorisation: batched (every robot in one compiled call per step; the default for the "
+                        "FlexCapture ids), dummy (SB3's DummyVecEnv) or subproc (SubprocVecEnv, one process per env)")
     p.add_argument("--eval-freq", type=int, default=None,
                    help=f"evaluate every N env steps, 0 = never (default {DEFAULT_EVAL_FREQ})")
     p.add_argument("--eval-episodes", type=int, default=None,

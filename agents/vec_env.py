@@ -88,6 +88,7 @@ class BatchedVecEnv(VecEnv):
                 end = _row(final, int(i))
                 end["terminal_observation"] = info["final_obs"][i]
                 end["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
+                end["failure"] = info["failure"][i]
                 infos[i] = end
         return obs, rewards.astype(np.float32), dones, infos
 
