@@ -1,29 +1,31 @@
-"""Environment throughput, and the baseline's success rate under the default randomisation.
+"""Environment throughput, the baseline's success rate, the physics-step study, the soak.
 
-Default mode (issue 5, acceptance 5), all in one run, single process:
+Default mode (issue 12, acceptance 1): ``REPEATS`` interleaved passes in one process, each
+measuring first ``Reacher-v5`` (MuJoCo, ``gym.make``, random actions: the yardstick), then
 
 * ``FlexCapture-v0`` single env through ``gym.make`` (all default wrappers), zero residual:
-  env steps per second of ``step()`` over a fixed window (the first ``WINDOW`` steps after a
-  reset, the approach), over whole episodes (contact and stabilisation cost more per step), and
-  over whole episodes including ``reset()`` (which plans the approach);
-* the native vector env (``FlexCaptureVectorEnv``) at 1, 16 and 256 robots: robot-steps per
-  second (robots x vector steps / time of ``step()``) over the same window, and the reset time;
-  gymnasium's ``SyncVectorEnv`` of the same env at 16 robots for comparison;
-* the native vector env at 256 robots sharded over one worker process per core (``num_workers``);
-* ``Reacher-v5`` (MuJoCo) through ``gym.make``, random actions: the yardstick.
+  ``step()`` rate over a fixed window (the first ``WINDOW`` steps after a reset, the approach),
+  on the compiled core (the default engine) and on the readable reference engine;
+* the native vector env (``FlexCaptureVectorEnv`` on the batched core, numba's threads over the
+  robots) at 16 and 256 robots: robot-steps per second over the same window, and gymnasium's
+  ``SyncVectorEnv`` of 16 single envs;
 
-``--success-rate`` (acceptance 4): ``--episodes`` (100) seeded episodes of ``FlexCapture-v0``
-with default kwargs, once with zero residual actions and once with uniform random residuals of
-full scale (a ~ U[-1, 1]^n every step, seeded), printing both success rates, the failure
-codes, the mean of each reward term per episode, the mean metrics and the wall time. Seeds
-``0 .. episodes-1``; episodes are split over ``--workers`` processes (results do not depend on
-the split).
+and prints the median of each rate and of each ratio to Reacher-v5 (the issue's targets), plus
+whole episodes (contact and stabilisation cost more per step) with and without ``reset()``.
+
+``--success-rate``: ``--episodes`` (100) seeded episodes of ``FlexCapture-v0`` with default
+kwargs, zero residual and uniform random residuals of full scale (seeded): success rates, failure
+codes, reward terms, metrics, wall time; episodes split over ``--workers`` processes.
 
 ``--physics-step``: the zero-residual baseline's metrics at physics steps of 1, 2, 5 and 10 ms
 (``physics_dt_s``) over ``--episodes`` (10) randomised seeds, as the largest relative
 difference to 1 ms per metric - the measurement behind the registered step of each id.
 
-Run: ``python benchmarks/bench_env.py`` / ``... --success-rate`` / ``... --physics-step``.
+``--soak ROBOT_STEPS`` (acceptance 6): the 256-robot vector env under full-scale random actions:
+NaN counts, episode ends and their resets, RSS over the run.
+
+Run: ``python benchmarks/bench_env.py`` / ``... --success-rate`` / ``... --physics-step`` /
+``... --soak 1000000``.
 """
 from __future__ import annotations
 
@@ -41,6 +43,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 import gymnasium as gym  # noqa: E402
+import numba  # noqa: E402
 
 from flexcapture_env.registration import register_envs  # noqa: E402
 
@@ -57,9 +60,9 @@ def _make(**kwargs):
 WINDOW = 50
 
 
-def bench_single_window(n_episodes: int) -> float:
+def bench_single_window(n_episodes: int, **kwargs) -> float:
     """``step()`` rate of the single env over the first WINDOW steps of ``n_episodes`` episodes."""
-    env = _make()
+    env = _make(**kwargs)
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     elapsed = 0.0
     for seed in range(n_episodes):
@@ -130,35 +133,100 @@ def bench_reacher(n_steps: int) -> float:
     return n_steps / elapsed
 
 
+#: throughput repeats (interleaved with the yardstick; the median is reported)
+REPEATS = 3
+
+
+def _throughput_once(quick: bool) -> dict[str, float]:
+    """One pass over every variant, Reacher-v5 first."""
+    out = {"reacher": bench_reacher(5000 if quick else 20000)}
+    out["single"] = bench_single_window(4 if quick else 16)
+    out["single_reference"] = bench_single_window(2 if quick else 4, engine="reference")
+    for n in (16, 256):
+        out[f"vector_{n}"], _ = bench_vector(n)
+    out["sync_16"], _ = bench_vector(16, mode="sync")
+    return out
+
+
 def throughput(quick: bool) -> None:
+    """Issue 12, acceptance 1: REPEATS interleaved passes, the median of each and of each ratio."""
     print(f"{ENV_ID} throughput, zero residual; windows of {WINDOW} steps per robot from a reset "
-          f"(os.cpu_count() = {os.cpu_count()})")
-    reacher = bench_reacher(5000 if quick else 20000)
-    window = bench_single_window(4 if quick else 16)
+          f"(os.cpu_count() = {os.cpu_count()}, numba threads = {numba.get_num_threads()}); "
+          f"median of {REPEATS} interleaved passes")
+    passes = [_throughput_once(quick) for _ in range(REPEATS)]
     episode_rate, with_resets, reset_single_s = bench_single_episodes(1 if quick else 3)
-    rows = [("Reacher-v5 (gym.make, MuJoCo)", reacher, "env steps/s", ""),
-            (f"{ENV_ID} single env step(), gym.make", window, "env steps/s", "window"),
-            (f"{ENV_ID} single env step(), whole episodes", episode_rate, "env steps/s", ""),
-            (f"{ENV_ID} single env, whole episodes + reset", with_resets, "env steps/s",
-             f"reset {reset_single_s * 1e3:.0f} ms")]
-    vec = {}
-    for n in (1, 16, 256):
-        vec[n], reset_s = bench_vector(n)
-        rows.append((f"native vector env, {n} robots", vec[n], "robot-steps/s", f"window; reset {reset_s:.1f} s"))
-    sync16, reset_s = bench_vector(16, mode="sync")
-    rows.append(("gymnasium SyncVectorEnv, 16 robots", sync16, "robot-steps/s", f"window; reset {reset_s:.1f} s"))
-    workers = max(1, min(os.cpu_count() or 1, 8))
-    if workers > 1:
-        multi, reset_s = bench_vector(256, num_workers=workers)
-        rows.append((f"native vector env, 256 robots, {workers} workers", multi, "robot-steps/s",
-                     f"window; reset {reset_s:.1f} s"))
-    for name, value, unit, note in rows:
-        print(f"  {name:<46s} {value:9.0f} {unit:<14s} {note}")
-    print(f"  single env / Reacher-v5                = {window / reacher:.3f}  (target >= 0.5)")
-    print(f"  native vector 256 / single env         = {vec[256] / window:.2f}  (target >= 10)")
-    print(f"  native vector 16 / SyncVectorEnv 16    = {vec[16] / sync16:.2f}")
-    if workers > 1:
-        print(f"  vector 256 x {workers} workers / single env     = {multi / window:.2f}")
+
+    def median(key: str) -> float:
+        return float(np.median([p[key] for p in passes]))
+
+    def ratio(key: str, base: str = "reacher") -> float:
+        return float(np.median([p[key] / p[base] for p in passes]))
+
+    rows = [("Reacher-v5 (gym.make, MuJoCo)", median("reacher"), "env steps/s"),
+            (f"{ENV_ID} single env step(), gym.make", median("single"), "env steps/s"),
+            (f"{ENV_ID} single env, engine='reference'", median("single_reference"), "env steps/s"),
+            (f"{ENV_ID} single env, whole episodes", episode_rate, "env steps/s"),
+            (f"{ENV_ID} single env, whole episodes + reset", with_resets, f"env steps/s (reset "
+                                                                          f"{reset_single_s * 1e3:.0f} ms)"),
+            ("native vector env, 16 robots", median("vector_16"), "robot-steps/s"),
+            ("native vector env, 256 robots", median("vector_256"), "robot-steps/s"),
+            ("gymnasium SyncVectorEnv, 16 robots", median("sync_16"), "robot-steps/s")]
+    for name, value, unit in rows:
+        print(f"  {name:<46s} {value:9.0f} {unit}")
+    print(f"  single env / Reacher-v5                = {ratio('single'):.3f}  (target >= 0.5)")
+    print(f"  vector 16 / Reacher-v5 (robot-steps)   = {ratio('vector_16'):.3f}  (target >= 1)")
+    print(f"  vector 256 / Reacher-v5 (robot-steps)  = {ratio('vector_256'):.3f}  (target >= 2)")
+    print(f"  single env compiled / reference engine = {ratio('single', 'single_reference'):.2f}")
+    print(f"  vector 16 / SyncVectorEnv 16           = {ratio('vector_16', 'sync_16'):.2f}")
+    print("  per pass: " + "; ".join(", ".join(f"{k} {v:.0f}" for k, v in p.items()) for p in passes))
+
+
+# ------------------------------------------------------------------------------ soak
+def _rss_mb() -> float:
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE") / 2**20
+
+
+def soak(robot_steps: int, num_envs: int = 256) -> None:
+    """Issue 12, acceptance 6: the vector env at ``num_envs`` robots under full-scale uniform random
+    actions for ``robot_steps`` robot-steps: NaN in observations or rewards, exceptions, every ended
+    robot reset (NEXT_STEP autoreset: its next observation is a reset one), memory."""
+    from tqdm import tqdm
+
+    register_envs()
+    env = gym.make_vec(f"flexcapture_env:{ENV_ID}", num_envs=num_envs, vectorization_mode="vector_entry_point")
+    rng = np.random.default_rng(0)
+    obs, _ = env.reset(seed=0)
+    steps = robot_steps // num_envs
+    nan_obs = nan_rew = ended = resets = 0
+    failures: dict[str, int] = {}
+    pending = np.zeros(num_envs, dtype=bool)
+    rss = [_rss_mb()]
+    start = time.perf_counter()
+    for k in tqdm(range(steps), desc="soak", unit="step", mininterval=5.0):
+        a = rng.uniform(-1.0, 1.0, size=(num_envs, env.single_action_space.shape[0])).astype(np.float32)
+        obs, rew, term, trunc, info = env.step(a)
+        nan_obs += int(np.isnan(obs).any(axis=1).sum())
+        nan_rew += int(np.isnan(rew).sum())
+        resets += int(pending.sum())  # the robots that ended last step were reset in this one
+        done = term | trunc
+        ended += int(done.sum())
+        for i in np.flatnonzero(done):
+            key = str(info["failure"][i])
+            failures[key] = failures.get(key, 0) + 1
+        pending = done
+        if k % max(1, steps // 10) == 0:
+            rss.append(_rss_mb())
+    wall = time.perf_counter() - start
+    rss.append(_rss_mb())
+    env.close()
+    print(f"soak: {steps * num_envs} robot-steps at {num_envs} robots in {wall:.0f} s "
+          f"({steps * num_envs / wall:.0f} robot-steps/s)")
+    print(f"  NaN observations {nan_obs}, NaN rewards {nan_rew}, episodes ended {ended}, "
+          f"reset in the next step {resets} (+{int(pending.sum())} ended in the last step)")
+    print(f"  endings: {failures}")
+    print(f"  RSS [MB] after the first step and at each tenth: {', '.join(f'{v:.1f}' for v in rss)}; "
+          f"growth after the first tenth {rss[-1] - rss[1]:+.1f} MB")
 
 
 # ------------------------------------------------------------------------------ success rate
@@ -262,11 +330,15 @@ def main() -> None:
     parser.add_argument("--episodes", type=int, default=None, help="100 (success rate) / 10 (physics step)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="shorter throughput runs")
+    parser.add_argument("--soak", type=int, default=None, metavar="ROBOT_STEPS",
+                        help="soak the 256-robot vector env with random actions for ROBOT_STEPS robot-steps")
     args = parser.parse_args()
     if args.success_rate:
         success_rate(args.episodes or 100, args.workers)
     elif args.physics_step:
         physics_step(args.episodes or 10, args.workers)
+    elif args.soak:
+        soak(args.soak)
     else:
         throughput(args.quick)
 

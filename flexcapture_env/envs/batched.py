@@ -214,14 +214,15 @@ class BatchedCapture:
     def phase(self) -> np.ndarray:
         return self.ms[:, core.M_PHASE].astype(np.int64)
 
+    def failures(self) -> np.ndarray:
+        """The failure code of every robot (object array of ``FAILURE_CODES`` entries or None)."""
+        out = _FAILURE_BY_CODE[self.ws[:, wk.W_FAILURE].astype(np.int64)]
+        out[(out == None) & self.truncated()] = FAILURE_CODES[-1]  # noqa: E711 - elementwise
+        return out
+
     def failure(self, i: int) -> str | None:
         """The failure code of robot i (``FAILURE_CODES``), None while none."""
-        code = int(self.ws[i, wk.W_FAILURE])
-        if code != wk.FAIL_NONE:
-            return FAILURE_CODES[code - 1]
-        if self.ms[i, core.M_TRUNCATED] != 0.0:
-            return FAILURE_CODES[-1]
-        return None
+        return self.failures()[i]
 
     def failure_detail(self, i: int) -> str | None:
         """The readable path's message for robot i's failure."""
@@ -303,6 +304,8 @@ class BatchedCapture:
         return info
 
 
+#: failure code by the core's number (``W_FAILURE``: 0 none, then ``FAILURE_CODES`` from 1)
+_FAILURE_BY_CODE = np.array([None, *FAILURE_CODES[:-1]], dtype=object)
 #: the residual-vibration metric averages the strain energy over the last second [s]
 VIBRATION_WINDOW_S = 1.0
 #: time comparisons of the mission (phase ends, time limit) tolerate this much round-off [s]

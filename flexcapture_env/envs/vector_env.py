@@ -198,7 +198,7 @@ class _BatchedShard(_Shard):
         end_infos = {int(j): core.end_info(int(j)) for j in np.flatnonzero(terminated | truncated)}
         out = {"raw": raw, "noise": noise, "inputs": inputs, "tau_baseline": tau_b, "tau_applied": tau,
                "terminated": terminated, "truncated": truncated, "end_infos": end_infos,
-               "t": core.t(), "phase": core.phase(), "failure": [core.failure(j) for j in range(k)]}
+               "t": core.t(), "phase": core.phase(), "failure": list(core.failures())}
         done = sorted(end_infos)
         if done and self.autoreset_mode == AutoresetMode.SAME_STEP:
             out["final_raw"], out["final_noise"] = raw[done].copy(), noise[done].copy()
