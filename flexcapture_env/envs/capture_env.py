@@ -529,9 +529,19 @@ class FlexCaptureEnv(gym.Env):
     * ``obs_noise_std``, ``observation_scales`` (dict entry -> scale, also the references of
       the base costs of the reward): above;
     * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link
-      bending drawn magnified), ``render_size`` ((640, 480) pixels): ``rendering``.
+      bending drawn magnified), ``render_size`` ((640, 480) pixels): ``rendering``;
+    * ``engine``: ``"compiled"`` (default) steps the episode in the batched compiled core
+      (``envs.batched``: one compiled call per control period, this env is N = 1 of it);
+      ``"reference"`` in the readable per-robot path (``CaptureTask`` over ``CaptureMission``),
+      which the core is tested against (same observations, rewards and metrics to 1e-10). With
+      the compiled engine ``env.unwrapped.mission`` is synced from the core when read (world
+      state, phase, contact record; not the per-step ``history``).
 
     An unknown kwarg raises ``TypeError`` naming the valid ones; invalid values ``ValueError``.
+
+    ## Version history
+    * v0 (this version): the paper's static target; ``engine`` (compiled core by default) since
+      the batched core (the same episodes as before, to 1e-10).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}

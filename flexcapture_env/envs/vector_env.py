@@ -11,17 +11,18 @@ Robot i is seeded like a single env: ``reset(seed=s)`` gives robot i the generat
 order, so robot i's observations and rewards equal (bitwise) those of a single env reset with
 seed s + i and fed the same actions - whatever ``num_workers``.
 
-What is batched: the action check, the observation scaling and noise, the reward terms and
-their sum (numpy over all robots), and the per-step info (arrays, no per-robot dicts except at
-episode ends). What is not: each robot's physics and baseline controller. The mission
-(``CaptureWorld.step``: contact detection, substeps, grasp logic) and the controllers are
-per-robot Python around per-robot compiled kernel calls; batching them needs a kernel that
-steps N robots in one call, i.e. a change to ``flexcapture_env.model`` / ``sim``. So in one
-process the gain over ``SyncVectorEnv`` is only the wrapper and bookkeeping overhead.
+What is batched: everything per step. With the default ``engine="compiled"`` each shard is
+one ``envs.batched.BatchedCapture``: a single compiled call advances all its robots by one
+control period (numba's threads over the robots for 8 or more: the machine's cores without
+worker processes); the action check, the observation scaling and noise, the reward's
+weighted sum and the per-step info are numpy over all robots, and only episode ends (their
+info dicts and resets) are per robot. ``engine="reference"`` keeps the readable per-robot path.
 
 ``num_workers = k > 1`` splits the robots into k contiguous shards, each stepped by a worker
 process (one pipe message per worker and step, not per robot as in ``AsyncVectorEnv``); the
-main process batches observations and rewards. This is what scales with cores.
+main process batches observations and rewards. With the compiled engine the threads of one
+process already use the cores, so workers pay off only across machines' worth of cores (set
+``NUMBA_NUM_THREADS`` per worker to avoid oversubscription).
 """
 from __future__ import annotations
 
