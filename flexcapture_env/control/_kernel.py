@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.model._kernel import _lu_factor, _lu_solve, dynamics
+from flexcapture_env.model.parameters import I_N_DOF
 
 #: ``want`` flags of :func:`flexcapture_env.model._kernel.dynamics`: mass matrix, Coriolis matrix.
 _WANT_M = 1
@@ -134,7 +135,7 @@ def _y_w(q, qd, joints, flex, Mt_jj, Mt_jf):
 def rigid_equivalent_outputs(fpar, ipar, q, qd, joints, base, flex):
     """(ok, y [rad], w [rad/s]) of the rigid-equivalent arm from M(q) alone; ok is False when
     M_bb or Mt_jj is singular (y, w then undefined)."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     M = dynamics(fpar, ipar, q, np.zeros(n), _WANT_M)[_OUT_M]
     ok, Mt_jj, Mt_jf, _, _, _ = _base_eliminated(M, joints, base, flex)
     if not ok:
@@ -167,7 +168,7 @@ def rigid_equivalent_state(fpar, ipar, q, qd, joints, base, flex):
         without force (n_j,) [N m], M_bb^-1 M_bj (n_b, n_j), momentum M qd (n_dof,); ok is
         False when M_bb or Mt_jj is singular (the rest then undefined).
     """
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     nj = joints.shape[0]
     nb = base.shape[0]
     out = dynamics(fpar, ipar, q, qd, _WANT_M | _WANT_CORIOLIS)

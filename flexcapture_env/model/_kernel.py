@@ -3,27 +3,46 @@
 Same algorithm as the readable model, restructured for speed: every Jacobian is kept
 sparse (only the columns that move a point), all work arrays are preallocated, and the
 implicit-midpoint step with its Newton iteration runs inside one compiled call.
-Tests check it against ``equations.py`` to round-off. Layout of the packed parameters:
-
-    fpar = [m0, I0, mount_x, mount_y, geometric_stiffening (0/1), beta_s,
-            payload mass, payload inertia, payload offset x, y (in the last tip body's frame),
-            then per link: L, rhoA, EI, EA, m_tip, J_tip, B_armature]
-    ipar = [n_links, n_dof, n_elements[0..n-1], flex_offset[0..n-1]]
+Tests check it against ``equations.py`` to round-off. The packed parameters fpar, ipar
+(``RobotParameters.packed``) are read through the named offsets of ``parameters.py``
+(``F_*`` head entries, ``FL_*`` per-link entries, ``I_*`` integer entries).
 """
 from __future__ import annotations
 
-import numpy as np
 from collections import namedtuple
 
+import numpy as np
 from numba import njit
 
 from flexcapture_env.model.beam import GAUSS_W, GAUSS_XI
+from flexcapture_env.model.parameters import (
+    F_BASE_INERTIA,
+    F_BASE_MASS,
+    F_BETA_S,
+    F_GEOMETRIC,
+    F_MOUNT_X,
+    F_MOUNT_Y,
+    F_PAYLOAD_INERTIA,
+    F_PAYLOAD_MASS,
+    F_PAYLOAD_OFFSET_X,
+    F_PAYLOAD_OFFSET_Y,
+    FL_ARMATURE,
+    FL_EA,
+    FL_EI,
+    FL_LENGTH,
+    FL_RHOA,
+    FL_TIP_INERTIA,
+    FL_TIP_MASS,
+    I_N_DOF,
+    I_N_ELEMENTS,
+    I_N_LINKS,
+    N_BASE,
+    N_FPAR_HEAD,
+    N_LINK_PAR,
+)
 
 _GXI = np.ascontiguousarray(GAUSS_XI)
 _GW = np.ascontiguousarray(GAUSS_W)
-_N_BASE = 3
-_N_LINK_PAR = 7
-_N_HEAD = 10
 
 #: Per-simulation scratch of the AVF step: Newton matrix (LU), its pivots, and the
 #: acceleration estimate of the predictor.
@@ -36,7 +55,8 @@ def avf_workspace(n_dof: int, n_free: int) -> AVFWorkspace:
 
 @njit(cache=True)
 def _link_par(fpar, link, k):
-    return fpar[_N_HEAD + _N_LINK_PAR * link + k]
+    """Entry k (an ``FL_*`` offset) of ``link``'s block of fpar."""
+    return fpar[N_FPAR_HEAD + N_LINK_PAR * link + k]
 
 
 @njit(cache=True)
@@ -142,10 +162,11 @@ def _assemble_link(M, c, dTdq, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_p
 @njit(cache=True)
 def _payload(fpar, q, qd, M, c, dTdq, mom, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv, r_rate,
              tip, phi, phid, cp, sp, tip_rx, tip_ry, tip_vx, tip_vy, tip_ax, tip_ay, ng, g_idx, f0, U, W, Y, Z):
-    """A rigid payload held by the hand (a grasped target): mass fpar[6] with its centre of mass at
-    the offset (fpar[8], fpar[9]) in the frame of the last tip body (angle phi + psi_tip), and
-    inertia fpar[7] about it. Its frame adds the tip's u, v (translations) and psi (rotation
-    about the tip) to the last link's contributors; it is assembled as a rigid link with one point."""
+    """A rigid payload held by the hand (a grasped target): mass fpar[F_PAYLOAD_MASS] with its centre
+    of mass at the offset (fpar[F_PAYLOAD_OFFSET_X], fpar[F_PAYLOAD_OFFSET_Y]) in the frame of the
+    last tip body (angle phi + psi_tip), and inertia fpar[F_PAYLOAD_INERTIA] about it. Its frame adds
+    the tip's u, v (translations) and psi (rotation about the tip) to the last link's contributors;
+    it is assembled as a rigid link with one point."""
     for k in range(2):
         dx = cp if k == 0 else -sp
         dy = sp if k == 0 else cp
@@ -163,15 +184,15 @@ def _payload(fpar, q, qd, M, c, dTdq, mom, C, want, nt, t_idx, t_dir, t_rate, nr
     phpd = phid + qd[tip + 2]
     c2 = np.cos(php)
     s2 = np.sin(php)
-    wx = c2 * fpar[8] - s2 * fpar[9]
-    wy = s2 * fpar[8] + c2 * fpar[9]
+    wx = c2 * fpar[F_PAYLOAD_OFFSET_X] - s2 * fpar[F_PAYLOAD_OFFSET_Y]
+    wy = s2 * fpar[F_PAYLOAD_OFFSET_X] + c2 * fpar[F_PAYLOAD_OFFSET_Y]
     rx = tip_rx + wx
     ry = tip_ry + wy
     vx = tip_vx - phpd * wy
     vy = tip_vy + phpd * wx
     ax = tip_ax - phpd * phpd * wx
     ay = tip_ay - phpd * phpd * wy
-    m = fpar[6]
+    m = fpar[F_PAYLOAD_MASS]
     if (want & 8) != 0:
         mom[0] += m * vx
         mom[1] += m * vy
@@ -179,7 +200,7 @@ def _payload(fpar, q, qd, M, c, dTdq, mom, C, want, nt, t_idx, t_dir, t_rate, nr
     _assemble_link(M, c, dTdq, C, want, nt + 2, t_idx, t_dir, t_rate, nr + 1, r_idx, r_piv, r_rate, 0, f0,
                    U, W, Y, Z, m, m * rx, m * ry, m * (rx * rx + ry * ry), m * ax, m * ay,
                    m * (-ry * ax + rx * ay), m * vx, m * vy, m * (rx * vx + ry * vy), phpd)
-    I_p = fpar[7]
+    I_p = fpar[F_PAYLOAD_INERTIA]
     if I_p != 0.0:
         if (want & 1) != 0:
             for a in range(ng):
@@ -212,8 +233,8 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
     ee (3 + 4 n_dof) receives x, y, angle of the last link's tip and the dense rows
     J_x, J_y, J_dot_x, J_dot_y there.
     """
-    n_links = ipar[0]
-    n_dof = ipar[1]
+    n_links = ipar[I_N_LINKS]
+    n_dof = ipar[I_N_DOF]
     max_c = 4 * n_links + 8
     t_idx = np.empty(max_c, np.int64)
     t_dir = np.empty((max_c, 2))
@@ -233,15 +254,15 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
     want_C = (want & 16) != 0
     max_f = 0
     for link in range(n_links):
-        if ipar[2 + link] > max_f:
-            max_f = ipar[2 + link]
+        if ipar[I_N_ELEMENTS + link] > max_f:
+            max_f = ipar[I_N_ELEMENTS + link]
     max_f = 3 * max_f
     U = np.zeros((max_f, 2))
     W = np.zeros(max_f)
     Y = np.zeros(max_f)
     Z = np.zeros(max_f)
 
-    m0 = fpar[0]
+    m0 = fpar[F_BASE_MASS]
     x0 = q[0]
     y0 = q[1]
     th0 = q[2]
@@ -251,23 +272,23 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
     if want_M:
         M[0, 0] += m0
         M[1, 1] += m0
-        M[2, 2] += fpar[1]
+        M[2, 2] += fpar[F_BASE_INERTIA]
     if want_p:
         mom[0] += m0 * vx0
         mom[1] += m0 * vy0
-        mom[2] += m0 * (x0 * vy0 - y0 * vx0) + fpar[1] * w0
+        mom[2] += m0 * (x0 * vy0 - y0 * vx0) + fpar[F_BASE_INERTIA] * w0
     c0 = np.cos(th0)
     s0 = np.sin(th0)
-    mx = c0 * fpar[2] - s0 * fpar[3]
-    my = s0 * fpar[2] + c0 * fpar[3]
+    mx = c0 * fpar[F_MOUNT_X] - s0 * fpar[F_MOUNT_Y]
+    my = s0 * fpar[F_MOUNT_X] + c0 * fpar[F_MOUNT_Y]
     ox = x0 + mx
     oy = y0 + my
     ovx = vx0 - w0 * my
     ovy = vy0 + w0 * mx
     oax = -w0 * w0 * mx
     oay = -w0 * w0 * my
-    phi = th0 + q[_N_BASE]
-    phid = w0 + qd[_N_BASE]
+    phi = th0 + q[N_BASE]
+    phid = w0 + qd[N_BASE]
     nt = 2
     t_idx[0] = 0
     t_dir[0, 0] = 1.0
@@ -285,7 +306,7 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
     r_piv[0, 1] = y0
     r_rate[0, 0] = vx0
     r_rate[0, 1] = vy0
-    r_idx[1] = _N_BASE
+    r_idx[1] = N_BASE
     r_piv[1, 0] = ox
     r_piv[1, 1] = oy
     r_rate[1, 0] = ovx
@@ -293,21 +314,21 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
     g_idx[0] = 2
     ng = 1
     for link in range(n_links):
-        L = _link_par(fpar, link, 0)
-        rhoA = _link_par(fpar, link, 1)
-        m_tip = _link_par(fpar, link, 4)
-        J_tip = _link_par(fpar, link, 5)
-        n_el = ipar[2 + link]
-        f0 = ipar[2 + n_links + link]
+        L = _link_par(fpar, link, FL_LENGTH)
+        rhoA = _link_par(fpar, link, FL_RHOA)
+        m_tip = _link_par(fpar, link, FL_TIP_MASS)
+        J_tip = _link_par(fpar, link, FL_TIP_INERTIA)
+        n_el = ipar[I_N_ELEMENTS + link]
+        f0 = ipar[I_N_ELEMENTS + n_links + link]
         nfl = 3 * n_el
         l = L / n_el
         cp = np.cos(phi)
         sp = np.sin(phi)
-        g_idx[ng] = _N_BASE + link
+        g_idx[ng] = N_BASE + link
         ng += 1
         if want_M:
             # armature: reflected rotor inertia on the joint coordinate (T = 1/2 B theta_dot^2)
-            M[_N_BASE + link, _N_BASE + link] += _link_par(fpar, link, 6)
+            M[N_BASE + link, N_BASE + link] += _link_par(fpar, link, FL_ARMATURE)
         # link moments
         m_tot = 0.0
         Sx = 0.0
@@ -467,7 +488,7 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
                 ee[3 + n_dof + ia] += dy
                 ee[3 + 2 * n_dof + ia] += -phid * dy
                 ee[3 + 3 * n_dof + ia] += phid * dx
-            if fpar[6] != 0.0 or fpar[7] != 0.0:
+            if fpar[F_PAYLOAD_MASS] != 0.0 or fpar[F_PAYLOAD_INERTIA] != 0.0:
                 _payload(fpar, q, qd, M, c, dTdq, mom, C, want, nt, t_idx, t_dir, t_rate, nr, r_idx, r_piv,
                          r_rate, tip, phi, phid, cp, sp, tip_rx, tip_ry, tip_vx, tip_vy, tip_ax, tip_ay,
                          ng, g_idx, f0, U, W, Y, Z)
@@ -483,7 +504,7 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
                 t_rate[nt, 1] = phid * dx
                 nt += 1
             for k in range(2):
-                r_idx[nr] = tip + 2 if k == 0 else _N_BASE + link + 1
+                r_idx[nr] = tip + 2 if k == 0 else N_BASE + link + 1
                 r_piv[nr, 0] = tip_rx
                 r_piv[nr, 1] = tip_ry
                 r_rate[nr, 0] = tip_vx
@@ -495,14 +516,14 @@ def _chain(fpar, ipar, q, qd, M, c, dTdq, mom, want, ee, C):
             ovy = tip_vy
             oax = tip_ax
             oay = tip_ay
-            phi = phi + q[tip + 2] + q[_N_BASE + link + 1]
-            phid = phid + qd[tip + 2] + qd[_N_BASE + link + 1]
+            phi = phi + q[tip + 2] + q[N_BASE + link + 1]
+            phid = phid + qd[tip + 2] + qd[N_BASE + link + 1]
 
 
 @njit(cache=True)
 def dynamics(fpar, ipar, q, qd, want):
     """Return (M, c, dT/dq, momentum, ee, C) for the flags in ``want`` (see ``_chain``)."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     M = np.zeros((n, n))
     c = np.zeros(n)
     dTdq = np.zeros(n)
@@ -516,7 +537,7 @@ def dynamics(fpar, ipar, q, qd, want):
 @njit(cache=True)
 def elastic(fpar, ipar, q, f, K, want_K, geometric):
     """Add dV/dq to f and (want_K) its Jacobian to K; geometric: stiffening on (1) / off (0)."""
-    n_links = ipar[0]
+    n_links = ipar[I_N_LINKS]
     energy = 0.0
     w = np.zeros(4)
     Gw = np.zeros(4)
@@ -525,11 +546,11 @@ def elastic(fpar, ipar, q, f, K, want_K, geometric):
     idx = np.empty(6, np.int64)
     bend = (1, 2, 4, 5)
     for link in range(n_links):
-        L = _link_par(fpar, link, 0)
-        EI = _link_par(fpar, link, 2)
-        EA = _link_par(fpar, link, 3)
-        n_el = ipar[2 + link]
-        f0 = ipar[2 + n_links + link]
+        L = _link_par(fpar, link, FL_LENGTH)
+        EI = _link_par(fpar, link, FL_EI)
+        EA = _link_par(fpar, link, FL_EA)
+        n_el = ipar[I_N_ELEMENTS + link]
+        f0 = ipar[I_N_ELEMENTS + n_links + link]
         l = L / n_el
         a = EI / l ** 3
         Kb[0, 0] = 12 * a
@@ -681,11 +702,11 @@ def _lu_inverse(LU, piv, out):
 @njit(cache=True)
 def damping_matrix(fpar, ipar):
     """D = beta K_0 on the flexible coordinates (constant)."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     K0 = np.zeros((n, n))
     f = np.zeros(n)
     elastic(fpar, ipar, np.zeros(n), f, K0, True, False)
-    return fpar[5] * K0
+    return fpar[F_BETA_S] * K0
 
 
 #: Gauss-Legendre nodes/weights on [0, 1] for the average-vector-field integral. Two nodes
@@ -743,11 +764,11 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
     acceleration estimate for the predictor q1 = q0 + h qd0 + h^2/2 qdd (one Newton iteration
     fewer on smooth motion; a Jacobian reused across steps cost more iterations than it saved).
     """
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     fi = _free_indices(free)
     nf = fi.shape[0]
     ng = _AVF_XI.shape[0]
-    geometric = fpar[4] != 0.0
+    geometric = fpar[F_GEOMETRIC] != 0.0
     acc_est = work.acc
     for i in range(n):
         q1[i] = q0[i] + h * qd0[i] + 0.5 * h * h * acc_est[i] if free[i] else q1c[i]
@@ -920,7 +941,7 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
 @njit(cache=True)
 def generalized_momentum(fpar, ipar, q, qd):
     """p = M(q) qd."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     M = dynamics(fpar, ipar, q, qd, 1)[0]
     return M @ qd
 
@@ -931,7 +952,7 @@ def avf_run(fpar, ipar, D, q, qd, p, Q, h, n_steps, free, tol, max_iter, q_out, 
     (constrained coordinates, free[i] False, stay where they are). Updates q, qd, p in place
     and writes every state to q_out, qd_out (n_steps, n_dof). Returns the number of steps
     done: fewer than n_steps means step (return value) failed with status iters[k]."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     q1 = np.empty(n)
     p1 = np.empty(n)
     qd1 = np.empty(n)

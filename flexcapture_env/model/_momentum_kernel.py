@@ -17,9 +17,8 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.model._kernel import _chain, _lu_factor, _lu_solve
+from flexcapture_env.model.parameters import I_N_DOF, N_BASE
 
-#: base coordinates x0, y0, theta0 lead q (``robot.base_slice``)
-N_BASE = 3
 #: ``want`` flag of the chain walk: the mass matrix (the end-effector rows come with every walk)
 _WANT_M = 1
 
@@ -27,7 +26,7 @@ _WANT_M = 1
 @njit(cache=True)
 def free_floating_maps_kernel(fpar, ipar, q, angle_row):
     """(hand pose (3,), hand Jacobian J_ee (3, n_dof), B (3, n_dof - 3), J* (3, n_dof - 3)) at q."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     M = np.zeros((n, n))
     c = np.zeros(1)
     dTdq = np.zeros(1)

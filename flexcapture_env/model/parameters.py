@@ -27,6 +27,26 @@ N_BASE = 3
 #: Coordinates per finite-element node: u, v, psi.
 NODE_DOF = 3
 
+# Layout of the packed parameters (``RobotParameters.packed``), the one definition the compiled
+# kernels index by (numba reads these module-level integers as compile-time constants):
+#
+#     fpar = [head (N_FPAR_HEAD), then per link its N_LINK_PAR entries]
+#     ipar = [n_links, n_dof, n_elements[0 .. n_links - 1], flex_offset[0 .. n_links - 1]]
+#
+#: fpar head: base mass [kg], base inertia [kg m^2], joint-1 mount x, y [m] (base frame),
+#: geometric stiffening (1.0 on / 0.0 off), stiffness-proportional damping beta_s [s], payload
+#: mass [kg], payload inertia [kg m^2], payload offset x, y [m] (frame of the last tip body).
+(F_BASE_MASS, F_BASE_INERTIA, F_MOUNT_X, F_MOUNT_Y, F_GEOMETRIC, F_BETA_S,
+ F_PAYLOAD_MASS, F_PAYLOAD_INERTIA, F_PAYLOAD_OFFSET_X, F_PAYLOAD_OFFSET_Y) = range(10)
+N_FPAR_HEAD = 10
+#: fpar per link (entry k of link i at N_FPAR_HEAD + N_LINK_PAR * i + k): length L [m], rhoA [kg/m],
+#: EI [N m^2], EA [N], tip mass [kg], tip inertia [kg m^2], joint armature B [kg m^2].
+FL_LENGTH, FL_RHOA, FL_EI, FL_EA, FL_TIP_MASS, FL_TIP_INERTIA, FL_ARMATURE = range(7)
+N_LINK_PAR = 7
+#: ipar: number of links, of generalized coordinates, and the start of the per-link blocks
+#: (n_elements of link i at I_N_ELEMENTS + i, its flex_offset at I_N_ELEMENTS + n_links + i).
+I_N_LINKS, I_N_DOF, I_N_ELEMENTS = range(3)
+
 
 @dataclass(frozen=True)
 class RobotParameters:
@@ -96,25 +116,30 @@ class RobotParameters:
         )
 
     def packed(self) -> tuple[np.ndarray, np.ndarray]:
-        """(float array, int array) for the compiled kernel; see ``_kernel.unpack``."""
-        link_par = np.column_stack(
-            [
-                self.length_m,
-                self.mass_per_length_kg_m,
-                self.EI_Nm2,
-                self.EA_N,
-                self.tip_mass_kg,
-                self.tip_inertia_kgm2,
-                self.joint_armature_kgm2,
-            ]
-        )
-        fpar = np.concatenate(
-            [
-                [self.base_mass_kg, self.base_inertia_kgm2, self.joint1_mount_m[0], self.joint1_mount_m[1],
-                 1.0 if self.geometric_stiffening else 0.0, self.stiffness_damping_s,
-                 self.payload_mass_kg, self.payload_inertia_kgm2, *self.payload_offset_m],
-                link_par.ravel(),
-            ]
-        )
-        ipar = np.concatenate([[self.n_links, self.n_dof], self.n_elements, self.flex_offset]).astype(np.int64)
+        """(float array, int array) for the compiled kernels; layout: the ``F_*``, ``FL_*``, ``I_*``
+        offsets at the top of this module."""
+        head = np.empty(N_FPAR_HEAD)
+        head[F_BASE_MASS] = self.base_mass_kg
+        head[F_BASE_INERTIA] = self.base_inertia_kgm2
+        head[F_MOUNT_X], head[F_MOUNT_Y] = self.joint1_mount_m[0], self.joint1_mount_m[1]
+        head[F_GEOMETRIC] = 1.0 if self.geometric_stiffening else 0.0
+        head[F_BETA_S] = self.stiffness_damping_s
+        head[F_PAYLOAD_MASS] = self.payload_mass_kg
+        head[F_PAYLOAD_INERTIA] = self.payload_inertia_kgm2
+        head[F_PAYLOAD_OFFSET_X], head[F_PAYLOAD_OFFSET_Y] = self.payload_offset_m
+        link_par = np.empty((self.n_links, N_LINK_PAR))
+        link_par[:, FL_LENGTH] = self.length_m
+        link_par[:, FL_RHOA] = self.mass_per_length_kg_m
+        link_par[:, FL_EI] = self.EI_Nm2
+        link_par[:, FL_EA] = self.EA_N
+        link_par[:, FL_TIP_MASS] = self.tip_mass_kg
+        link_par[:, FL_TIP_INERTIA] = self.tip_inertia_kgm2
+        link_par[:, FL_ARMATURE] = self.joint_armature_kgm2
+        fpar = np.concatenate([head, link_par.ravel()])
+        n = self.n_links
+        ipar = np.empty(I_N_ELEMENTS + 2 * n, dtype=np.int64)
+        ipar[I_N_LINKS] = n
+        ipar[I_N_DOF] = self.n_dof
+        ipar[I_N_ELEMENTS : I_N_ELEMENTS + n] = self.n_elements
+        ipar[I_N_ELEMENTS + n :] = self.flex_offset
         return np.ascontiguousarray(fpar), np.ascontiguousarray(ipar)

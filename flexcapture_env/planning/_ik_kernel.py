@@ -17,7 +17,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from flexcapture_env.model._momentum_kernel import N_BASE, free_floating_maps_kernel
+from flexcapture_env.model._momentum_kernel import free_floating_maps_kernel
+from flexcapture_env.model.parameters import I_N_DOF, I_N_LINKS, N_BASE
 
 #: mode codes (``inverse_kinematics.IK_MODES`` in order)
 MODE_CODES = {"reactionless": 0, "generalized_jacobian": 1, "fixed_base": 2}
@@ -32,8 +33,8 @@ def task_direction(fpar, ipar, angle_row, x, point_xy, feed_xy, mode, hold_angle
     """Fill ``out`` (3 + n_joints) with dx; return (cond(A), |task error|, |hand position error|).
 
     ``out`` is left untouched when cond(A) is not finite or exceeds ``max_cond``."""
-    n = ipar[1]
-    nj = ipar[0]
+    n = ipar[I_N_DOF]
+    nj = ipar[I_N_LINKS]
     q = np.zeros(n)
     for k in range(N_BASE + nj):
         q[k] = x[k]

@@ -26,6 +26,7 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.model._kernel import avf_step, dynamics
+from flexcapture_env.model.parameters import I_N_DOF
 
 DONE, GRASP, STIFFNESS, FORCE_LIMIT, NEWTON_FAILED = 0, 1, 2, 3, 4
 
@@ -47,7 +48,7 @@ CLOSING_TOLERANCE_S = 1e-12
 @njit(cache=True)
 def _hand(fpar, ipar, angle_row, q, qd, J, pose_v):
     """J (3, n) and pose_v = (x, y, angle, vx, vy, omega) of the hand."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     ee = dynamics(fpar, ipar, q, qd, 0)[4]
     for i in range(n):
         J[0, i] = ee[3 + i]
@@ -117,7 +118,7 @@ def contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, 
     Updates q, qd, p, the target state t_pose, t_vel and the grasp timer in place, writes each
     substep's force on the hand to forces_out[j] (rows not stepped are left alone) and the last
     contact evaluated to contact_out. Returns (status, j)."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     J = np.empty((3, n))
     pose_v = np.empty(6)
     q1 = np.empty(n)
