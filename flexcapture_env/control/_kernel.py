@@ -22,14 +22,15 @@ the only rows of g the law uses, g = Mdot qd - C qd = C^T qd and no elastic forc
 
 Frozen coordinates are simply absent from the index arrays (``base`` empty for a clamped base);
 without base coordinates Mt_jj = M_jj (not symmetrised, as in the numpy path) and coupling is
-(0, n_joints). The small dense solves use the model kernel's LU with partial pivoting.
+(0, n_joints). The small dense solves use the shared LU with partial pivoting (``model._linalg``).
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from flexcapture_env.model._kernel import _lu_factor, _lu_solve, dynamics
+from flexcapture_env.model._kernel import dynamics
+from flexcapture_env.model._linalg import lu_factor, lu_solve
 from flexcapture_env.model.parameters import I_N_DOF
 
 #: ``want`` flags of :func:`flexcapture_env.model._kernel.dynamics`: mass matrix, Coriolis matrix.
@@ -67,14 +68,14 @@ def _base_eliminated(M, joints, base, flex):
     for k in range(nb):
         for m in range(nb):
             lu_bb[k, m] = M[base[k], base[m]]
-    if not _lu_factor(lu_bb, piv_bb):
+    if not lu_factor(lu_bb, piv_bb):
         return False, Mt_jj, Mt_jf, X, lu_bb, piv_bb
     col = np.empty(nb)
     for c in range(nj + nf):
         i = joints[c] if c < nj else flex[c - nj]
         for k in range(nb):
             col[k] = M[base[k], i]
-        _lu_solve(lu_bb, piv_bb, col)
+        lu_solve(lu_bb, piv_bb, col)
         for k in range(nb):
             X[k, c] = col[k]
     for a in range(nj):
@@ -111,7 +112,7 @@ def _y_w(q, qd, joints, flex, Mt_jj, Mt_jf):
         return True, y, w
     lu = Mt_jj.copy()
     piv = np.empty(nj, np.int64)
-    if not _lu_factor(lu, piv):
+    if not lu_factor(lu, piv):
         return False, y, w
     corr_y = np.empty(nj)
     corr_w = np.empty(nj)
@@ -123,8 +124,8 @@ def _y_w(q, qd, joints, flex, Mt_jj, Mt_jf):
             acc_w += Mt_jf[a, c] * qd[flex[c]]
         corr_y[a] = acc_y
         corr_w[a] = acc_w
-    _lu_solve(lu, piv, corr_y)
-    _lu_solve(lu, piv, corr_w)
+    lu_solve(lu, piv, corr_y)
+    lu_solve(lu, piv, corr_w)
     for a in range(nj):
         y[a] += corr_y[a]
         w[a] += corr_w[a]
@@ -210,7 +211,7 @@ def rigid_equivalent_state(fpar, ipar, q, qd, joints, base, flex):
                 for m in range(nb):
                     acc -= (C[base[k], base[m]] + C[base[m], base[k]]) * coupling[m, a]
                 col[k] = acc
-            _lu_solve(lu_bb, piv_bb, col)
+            lu_solve(lu_bb, piv_bb, col)
             for k in range(nb):
                 S_dot[a, k] = col[k]
         # Mt_jj_dot -= S_dot M_bj + S Mdot_bj, S = coupling^T; bias += S g_b + S_dot p_b

@@ -14,6 +14,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit
 
+from flexcapture_env.model._linalg import lu_factor, lu_solve
 from flexcapture_env.model.beam import GAUSS_W, GAUSS_XI
 from flexcapture_env.model.parameters import (
     F_BASE_INERTIA,
@@ -638,68 +639,6 @@ def elastic(fpar, ipar, q, f, K, want_K, geometric):
 
 
 @njit(cache=True)
-def _lu_factor(A, piv):
-    """In-place LU with partial pivoting; returns False if singular."""
-    n = A.shape[0]
-    for k in range(n):
-        p = k
-        big = abs(A[k, k])
-        for i in range(k + 1, n):
-            if abs(A[i, k]) > big:
-                big = abs(A[i, k])
-                p = i
-        if big == 0.0 or not np.isfinite(big):
-            return False
-        piv[k] = p
-        if p != k:
-            for j in range(n):
-                tmp = A[k, j]
-                A[k, j] = A[p, j]
-                A[p, j] = tmp
-        inv = 1.0 / A[k, k]
-        for i in range(k + 1, n):
-            A[i, k] *= inv
-            lik = A[i, k]
-            if lik != 0.0:
-                for j in range(k + 1, n):
-                    A[i, j] -= lik * A[k, j]
-    return True
-
-
-@njit(cache=True)
-def _lu_solve(LU, piv, b):
-    n = LU.shape[0]
-    for k in range(n):
-        p = piv[k]
-        if p != k:
-            tmp = b[k]
-            b[k] = b[p]
-            b[p] = tmp
-    for i in range(n):
-        acc = b[i]
-        for j in range(i):
-            acc -= LU[i, j] * b[j]
-        b[i] = acc
-    for i in range(n - 1, -1, -1):
-        acc = b[i]
-        for j in range(i + 1, n):
-            acc -= LU[i, j] * b[j]
-        b[i] = acc / LU[i, i]
-
-
-@njit(cache=True)
-def _lu_inverse(LU, piv, out):
-    n = LU.shape[0]
-    e = np.empty(n)
-    for j in range(n):
-        for i in range(n):
-            e[i] = 1.0 if i == j else 0.0
-        _lu_solve(LU, piv, e)
-        for i in range(n):
-            out[i, j] = e[i]
-
-
-@njit(cache=True)
 def damping_matrix(fpar, ipar):
     """D = beta K_0 on the flexible coordinates (constant)."""
     n = ipar[I_N_DOF]
@@ -824,7 +763,7 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
                 for bb in range(nf):
                     Mg[g, a, bb] = M[fi[a], fi[bb]]
                     LUg[g, a, bb] = M[fi[a], fi[bb]]
-            if not _lu_factor(LUg[g], pivg[g]):
+            if not lu_factor(LUg[g], pivg[g]):
                 return -2
         # b_vec = sum_g w_g (1 - xi_g) M_g^-1 p0 - w_g M_g^-1 off_g ;  y = (q1 - q0)/h - b_vec
         for a in range(nf):
@@ -833,7 +772,7 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
             xi = _AVF_XI[g]
             for a in range(nf):
                 tmp[a] = (1.0 - xi) * p0[fi[a]] - off[g, a]
-            _lu_solve(LUg[g], pivg[g], tmp)
+            lu_solve(LUg[g], pivg[g], tmp)
             for a in range(nf):
                 y[a] -= _AVF_W[g] * tmp[a]
         # p1 = M_2 (a M_2 + b M_1)^-1 M_1 y
@@ -845,9 +784,9 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
                 acc += Mg[0, a, bb] * y[bb]
                 A[a, bb] = ca * Mg[1, a, bb] + cb * Mg[0, a, bb]
             tmp[a] = acc
-        if not _lu_factor(A, pivA):
+        if not lu_factor(A, pivA):
             return -2
-        _lu_solve(A, pivA, tmp)
+        lu_solve(A, pivA, tmp)
         for a in range(nf):
             acc = 0.0
             for bb in range(nf):
@@ -863,7 +802,7 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
             xi = _AVF_XI[g]
             for a in range(nf):
                 tmp[a] = (1.0 - xi) * p0[fi[a]] + xi * p1f[a] - off[g, a]
-            _lu_solve(LUg[g], pivg[g], tmp)
+            lu_solve(LUg[g], pivg[g], tmp)
             for a in range(nf):
                 vg[g, fi[a]] = tmp[a]
             dTdq[:] = 0.0
@@ -893,11 +832,11 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
                     ia = fi[a]
                     ib = fi[bb]
                     Jac[a, bb] = 2.0 / h * M[ia, ib] + D[ia, ib] + 0.5 * h * K[ia, ib] + Cm[ia, ib] - Cm[ib, ia]
-            if not _lu_factor(Jac, pivJ):
+            if not lu_factor(Jac, pivJ):
                 status = -2
                 break
             refresh = False
-        _lu_solve(Jac, pivJ, r)
+        lu_solve(Jac, pivJ, r)
         dmax = 0.0
         for a in range(nf):
             if abs(r[a]) > dmax:
@@ -926,9 +865,9 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
         r[a] = acc
         for bb in range(nf):
             Mf[a, bb] = M[fi[a], fi[bb]]
-    if not _lu_factor(Mf, piv):
+    if not lu_factor(Mf, piv):
         return -2
-    _lu_solve(Mf, piv, r)
+    lu_solve(Mf, piv, r)
     for a in range(nf):
         qd1[fi[a]] = r[a]
     if not (np.all(np.isfinite(q1)) and np.all(np.isfinite(qd1))):

@@ -8,15 +8,16 @@ calls the kernel twice and solves with scipy):
     J*  = J_ee,[j f] + J_ee,b B                       (3, n_joints + n_flex), generalized Jacobian
 
 with the hand-angle row of J_ee the constant ``angle_row``. M_bb (3 x 3, the base block) is SPD;
-it is solved by the model kernel's LU with partial pivoting. ``tests/test_planning.py`` holds this
-path equal to the readable one.
+it is solved by the shared LU with partial pivoting (``_linalg``). ``tests/test_planning.py``
+holds this path equal to the readable one.
 """
 from __future__ import annotations
 
 import numpy as np
 from numba import njit
 
-from flexcapture_env.model._kernel import _chain, _lu_factor, _lu_solve
+from flexcapture_env.model._kernel import _chain
+from flexcapture_env.model._linalg import lu_factor, lu_solve
 from flexcapture_env.model.parameters import I_N_DOF, N_BASE
 
 #: ``want`` flag of the chain walk: the mass matrix (the end-effector rows come with every walk)
@@ -45,7 +46,7 @@ def free_floating_maps_kernel(fpar, ipar, q, angle_row):
         for b in range(N_BASE):
             Mbb[a, b] = M[a, b]
     piv = np.empty(N_BASE, np.int64)
-    ok = _lu_factor(Mbb, piv)
+    ok = lu_factor(Mbb, piv)
     m = n - N_BASE
     B = np.empty((N_BASE, m))
     rhs = np.empty(N_BASE)
@@ -53,7 +54,7 @@ def free_floating_maps_kernel(fpar, ipar, q, angle_row):
         for a in range(N_BASE):
             rhs[a] = -M[a, N_BASE + k]
         if ok:
-            _lu_solve(Mbb, piv, rhs)
+            lu_solve(Mbb, piv, rhs)
         else:  # a singular base block (not SPD: a bad parameter set) poisons the maps
             rhs[:] = np.nan
         for a in range(N_BASE):
