@@ -4,7 +4,7 @@ The kernel reduces point sums to per-link mass moments and walks the chain once;
 model (``backend="numpy"``) builds a dense Jacobian for every mass point. They share no code
 beyond the shape functions, so agreement to round-off (1e-12 of each quantity's scale; the
 observed level is ~1e-16) checks the moment algebra, the bias-acceleration recursion and the
-payload frame.
+payload frame, with the geometric stiffening of the beams on (the shipped configs) and off.
 """
 from __future__ import annotations
 
@@ -29,18 +29,24 @@ def random_state(robot, seed):
     return q, rng.normal(size=robot.n_dof)
 
 
-def pair(name, n_elements, payload):
-    fast = FlexibleSpaceRobot(load_config(name), n_elements=n_elements)
-    slow = FlexibleSpaceRobot(load_config(name), n_elements=n_elements, backend="numpy")
+def config(name, geometric_stiffening):
+    return load_config(name, overrides={"robot": {"geometric_stiffening": geometric_stiffening}})
+
+
+def pair(name, n_elements, payload, geometric_stiffening=True):
+    cfg = config(name, geometric_stiffening)
+    fast = FlexibleSpaceRobot(cfg, n_elements=n_elements)
+    slow = FlexibleSpaceRobot(cfg, n_elements=n_elements, backend="numpy")
     if payload:
         fast, slow = fast.with_payload(**PAYLOAD), slow.with_payload(**PAYLOAD)
     return fast, slow
 
 
+@pytest.mark.parametrize("geometric_stiffening", [True, False])
 @pytest.mark.parametrize("payload", [False, True])
 @pytest.mark.parametrize("name,n_elements", [("three_link", None), ("paper_2link", 3)])
-def test_kernel_equals_readable_equations(name, n_elements, payload):
-    fast, slow = pair(name, n_elements, payload)
+def test_kernel_equals_readable_equations(name, n_elements, payload, geometric_stiffening):
+    fast, slow = pair(name, n_elements, payload, geometric_stiffening)
     for seed in range(3):
         q, qd = random_state(fast, seed)
         for quantity in QUANTITIES_Q:
@@ -49,6 +55,19 @@ def test_kernel_equals_readable_equations(name, n_elements, payload):
         for quantity in QUANTITIES_QQD:
             a, b = getattr(fast, quantity)(q, qd), getattr(slow, quantity)(q, qd)
             assert np.max(np.abs(a - b)) <= 1e-12 * max(np.max(np.abs(b)), 1.0), quantity
+
+
+@pytest.mark.parametrize("name,n_elements", [("three_link", None), ("paper_2link", 3)])
+def test_geometric_stiffening_switch_changes_the_elastic_terms(name, n_elements):
+    """At the random states of the agreement test the switch changes both evaluators' elastic terms
+    by >= 2e-3 of their scale (observed), far above the agreement tolerance of 1e-12: agreement with
+    stiffening off checks each evaluator's off branch, not the on branch twice."""
+    for backend in ("numba", "numpy"):
+        on, off = (FlexibleSpaceRobot(config(name, g), n_elements=n_elements, backend=backend) for g in (True, False))
+        q, _ = random_state(on, 0)
+        for quantity in ("elastic_forces", "stiffness_matrix"):
+            a, b = getattr(on, quantity)(q), getattr(off, quantity)(q)
+            assert np.max(np.abs(a - b)) > 1e-6 * np.max(np.abs(b)), (backend, quantity)
 
 
 def test_payload_at_the_tip_equals_a_heavier_tip_body():
