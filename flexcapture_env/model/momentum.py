@@ -1,6 +1,8 @@
 """Momentum-based kinematics of the free-floating robot (paper section II.D, eq. 5-6).
 
-Pure functions of a ``FlexibleSpaceRobot`` and a configuration ``q``; numpy only.
+Pure functions of a ``FlexibleSpaceRobot`` and a configuration ``q``, through its public methods
+and its evaluator (``robot.evaluator``, ``backends.py``: the compiled kernel or the readable
+equations); the robot itself does not use this module.
 
 Notation (q = [q_b, theta, q_f], q_b = (x0, y0, theta0)):
 
@@ -76,10 +78,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 import scipy.linalg
 
-from flexcapture_env.model._momentum_kernel import free_floating_maps_kernel
+from flexcapture_env.model.backends import base_coupling
 from flexcapture_env.model.validation import as_finite_vector
 
-if TYPE_CHECKING:  # robot.py may delegate to this module; no import cycle at run time
+if TYPE_CHECKING:
     from flexcapture_env.model.robot import FlexibleSpaceRobot
 
 #: Index of theta0 in the base coordinates.
@@ -101,10 +103,7 @@ def _n_flex(robot: FlexibleSpaceRobot) -> int:
 
 def _coupling(robot: FlexibleSpaceRobot, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(B_j, B_f) = (-M_bb^-1 M_bj, -M_bb^-1 M_bf): the base velocity map of eq. 6."""
-    M = robot.mass_matrix(q)
-    b, j, f = robot.base_slice, robot.joint_slice, robot.flex_slice
-    B = -scipy.linalg.solve(M[b, b], np.hstack([M[b, j], M[b, f]]), assume_a="pos")
-    return B[:, : robot.n_joints], B[:, robot.n_joints :]
+    return base_coupling(robot.mass_matrix(q), robot.n_joints)
 
 
 @dataclass(frozen=True)
@@ -137,15 +136,7 @@ def free_floating_maps(robot: FlexibleSpaceRobot, q) -> FreeFloatingMaps:
     """B_j, B_f of eq. 6 and the generalized Jacobian J*, J*_f at q (module docstring).
 
     The numba backend evaluates them in one compiled call (``_momentum_kernel``)."""
-    q = robot._q(q)
-    if robot.backend == "numba":
-        _, _, B, J_star = free_floating_maps_kernel(robot.fpar, robot.ipar, q, robot._hand_angle_row)
-        nj = robot.n_joints
-        return FreeFloatingMaps(B[:, :nj], B[:, nj:], J_star[:, :nj], J_star[:, nj:])
-    B_j, B_f = _coupling(robot, q)
-    J = robot.end_effector_jacobian(q)
-    J_b = J[:, robot.base_slice]
-    return FreeFloatingMaps(B_j, B_f, J[:, robot.joint_slice] + J_b @ B_j, J[:, robot.flex_slice] + J_b @ B_f)
+    return FreeFloatingMaps(*robot.evaluator.free_floating_maps(robot._q(q)))
 
 
 def base_velocity_map(robot: FlexibleSpaceRobot, q) -> tuple[np.ndarray, np.ndarray]:
@@ -158,27 +149,14 @@ def base_velocity_map(robot: FlexibleSpaceRobot, q) -> tuple[np.ndarray, np.ndar
 
 
 def base_velocity(robot: FlexibleSpaceRobot, q, qd_joint, qd_flex=None, momentum=None) -> np.ndarray:
-    """Base velocity (x0_dot [m/s], y0_dot [m/s], theta0_dot [rad/s]) from eq. 5-6.
-
-    :param qd_joint: joint rates (n_joints,) [rad/s].
-    :param qd_flex: flexible rates (n_flex,) [m/s, rad/s]; zero (rigid) if None.
-    :param momentum: (p_x [kg m/s], p_y [kg m/s], L_z [kg m^2/s]) about the inertial origin;
-        zero (the paper's case) if None. Non-zero momentum adds M_bb^-1 h_b (module docstring).
-    """
-    q = robot._q(q)
-    qd_joint = _vector(qd_joint, robot.n_joints, "qd_joint")
-    qd_flex = np.zeros(_n_flex(robot)) if qd_flex is None else _vector(qd_flex, _n_flex(robot), "qd_flex")
-    M = robot.mass_matrix(q)
-    b, j, f = robot.base_slice, robot.joint_slice, robot.flex_slice
-    h = -(M[b, j] @ qd_joint + M[b, f] @ qd_flex)
-    if momentum is not None:
-        p_x, p_y, L_z = _vector(momentum, 3, "momentum")
-        h = h + np.array([p_x, p_y, L_z - q[0] * p_y + q[1] * p_x])
-    return scipy.linalg.solve(M[b, b], h, assume_a="pos")
+    """Base velocity (x0_dot [m/s], y0_dot [m/s], theta0_dot [rad/s]) from eq. 5-6:
+    ``robot.base_velocity`` (its docstring has the parameters and units)."""
+    return robot.base_velocity(q, qd_joint, qd_flex, momentum=momentum)
 
 
 def generalized_jacobian(robot: FlexibleSpaceRobot, q, include_flex: bool = False, rows: int = 3):
-    """Generalized Jacobian of the end-effector under zero momentum (Umetani-Yoshida).
+    """Generalized Jacobian of the end-effector under zero momentum (Umetani-Yoshida):
+    ``robot.generalized_jacobian``.
 
     J* = J_ee,j - J_ee,b M_bb^-1 M_bj, shape (rows, n_joints), rows (x [m], y [m][, angle [rad]])
     per rad of joint motion.
@@ -187,12 +165,7 @@ def generalized_jacobian(robot: FlexibleSpaceRobot, q, include_flex: bool = Fals
         as a tuple (J*, J*_f); then x_ee_dot = J* theta_dot + J*_f q_f_dot.
     :param rows: 2 (position) or 3 (position and hand angle).
     """
-    if rows not in (2, 3):
-        raise ValueError(f"rows must be 2 (x, y) or 3 (x, y, angle), got {rows!r}")
-    maps = free_floating_maps(robot, q)
-    if not include_flex:
-        return maps.J_star[:rows]
-    return maps.J_star[:rows], maps.J_star_f[:rows]
+    return robot.generalized_jacobian(q, include_flex=include_flex, rows=rows)
 
 
 @dataclass(frozen=True)

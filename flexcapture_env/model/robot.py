@@ -6,7 +6,8 @@ stays in the base's plane and the paper's six base coordinates reduce exactly to
 Coordinates, kinematics and the Lagrange equations (eq. 2) are documented in
 ``parameters.py`` and ``equations.py``; this class is the public face. Every method
 evaluates the compiled kernel; ``backend="numpy"`` evaluates the readable equations
-instead (slow, for reading and cross-checking).
+instead (slow, for reading and cross-checking). The constructor picks the evaluator once
+(``backends.py``); the methods validate their inputs and forward to it.
 """
 from __future__ import annotations
 
@@ -19,10 +20,12 @@ import scipy.linalg
 
 from flexcapture_env.config import Config, RobotConfig
 from flexcapture_env.model import _kernel, equations
+from flexcapture_env.model.backends import NumbaBackend, NumpyBackend
 from flexcapture_env.model.parameters import N_BASE, NODE_DOF, RobotParameters
 from flexcapture_env.model.validation import as_finite_vector
 
-_WANT_M, _WANT_C, _WANT_DTDQ, _WANT_MOMENTUM, _WANT_CORIOLIS = 1, 2, 4, 8, 16
+#: names accepted by ``backend=``
+BACKENDS = ("numba", "numpy")
 
 
 class FlexibleSpaceRobot:
@@ -31,13 +34,16 @@ class FlexibleSpaceRobot:
     :param config: a ``Config`` from ``load_config`` (or its ``RobotConfig``).
     :param n_elements: finite elements per link, overriding the config for every link.
     :param backend: ``"numba"`` (compiled kernel, default) or ``"numpy"`` (readable equations).
+
+    ``evaluator`` is the ``backends.NumbaBackend`` or ``backends.NumpyBackend`` chosen here; ``fpar``,
+    ``ipar`` the packed parameters the compiled kernels take (``RobotParameters.packed``).
     """
 
     def __init__(self, config: Config | RobotConfig, n_elements: int | None = None, backend: str = "numba"):
         robot_cfg = config.robot if isinstance(config, Config) else config
         if not isinstance(robot_cfg, RobotConfig):
             raise TypeError(f"config must be a Config or RobotConfig, got {type(config).__name__}")
-        if backend not in ("numba", "numpy"):
+        if backend not in BACKENDS:
             raise ValueError(f"backend must be 'numba' or 'numpy', got {backend!r}")
         self.config = config
         self.robot_config = robot_cfg
@@ -45,6 +51,13 @@ class FlexibleSpaceRobot:
         self.backend = backend
         self.fpar, self.ipar = self.params.packed()
         self.damping = _kernel.damping_matrix(self.fpar, self.ipar)
+        self.evaluator = self._make_evaluator()
+
+    def _make_evaluator(self) -> NumbaBackend | NumpyBackend:
+        """The object every evaluation goes to, for ``self.backend`` and the current parameters."""
+        if self.backend == "numba":
+            return NumbaBackend(self.params, self.fpar, self.ipar, self._hand_angle_row)
+        return NumpyBackend(self.params)
 
     def with_payload(self, mass_kg: float, inertia_kgm2: float, offset_m) -> "FlexibleSpaceRobot":
         """A copy of this robot whose hand rigidly holds a payload (a grasped target): mass [kg],
@@ -59,6 +72,7 @@ class FlexibleSpaceRobot:
         other.params = dataclasses.replace(self.params, payload_mass_kg=float(mass_kg),
                                            payload_inertia_kgm2=float(inertia_kgm2), payload_offset_m=offset)
         other.fpar, other.ipar = other.params.packed()
+        other.evaluator = other._make_evaluator()
         return other
 
     # ----------------------------------------------------------------- layout
@@ -133,54 +147,29 @@ class FlexibleSpaceRobot:
             raise ValueError(f"link must be in 0..{self.n_links - 1}, got {link}")
         return int(link)
 
-    def _eval(self, q, qd, want):
-        return _kernel.dynamics(self.fpar, self.ipar, q, qd, want)
-
     def mass_matrix(self, q) -> np.ndarray:
         """M(q), symmetric positive definite (n_dof, n_dof) [kg, kg m, kg m^2]."""
-        q = self._q(q)
-        if self.backend == "numpy":
-            return equations.mass_matrix(self.params, q)
-        return self._eval(q, np.zeros(self.n_dof), _WANT_M)[0]
+        return self.evaluator.mass_matrix(self._q(q))
 
     def velocity_forces(self, q, qd) -> np.ndarray:
         """Coriolis and centrifugal vector c(q, qd) = C(q, qd) qd of eq. 2."""
-        q, qd = self._q(q), self._q(qd, "qd")
-        if self.backend == "numpy":
-            return equations.velocity_forces(self.params, q, qd)
-        return self._eval(q, qd, _WANT_C)[1]
+        return self.evaluator.velocity_forces(self._q(q), self._q(qd, "qd"))
 
     def coriolis_matrix(self, q, qd) -> np.ndarray:
         """C(q, qd) with C qd = c and dM/dt - 2C skew-symmetric."""
-        q, qd = self._q(q), self._q(qd, "qd")
-        if self.backend == "numpy":
-            return equations.coriolis_matrix(self.params, q, qd)
-        return self._eval(q, qd, _WANT_CORIOLIS)[5]
+        return self.evaluator.coriolis_matrix(self._q(q), self._q(qd, "qd"))
 
     def kinetic_energy_gradient(self, q, qd) -> np.ndarray:
         """dT/dq at fixed qd."""
-        q, qd = self._q(q), self._q(qd, "qd")
-        if self.backend == "numpy":
-            return equations.kinetic_energy_gradient(self.params, q, qd)
-        return self._eval(q, qd, _WANT_DTDQ)[2]
+        return self.evaluator.kinetic_energy_gradient(self._q(q), self._q(qd, "qd"))
 
     def elastic_forces(self, q) -> np.ndarray:
         """dV/dq: gradient of the strain energy (geometric stiffening included when on) [N, N m]."""
-        q = self._q(q)
-        if self.backend == "numpy":
-            return equations.elastic_forces(self.params, q)
-        f = np.zeros(self.n_dof)
-        _kernel.elastic(self.fpar, self.ipar, q, f, np.zeros((1, 1)), False, self.params.geometric_stiffening)
-        return f
+        return self.evaluator.elastic_forces(self._q(q))
 
     def stiffness_matrix(self, q) -> np.ndarray:
         """Tangent stiffness d^2 V/dq^2 (the Jacobian of ``elastic_forces``)."""
-        q = self._q(q)
-        if self.backend == "numpy":
-            return equations.stiffness_matrix(self.params, q)
-        K = np.zeros((self.n_dof, self.n_dof))
-        _kernel.elastic(self.fpar, self.ipar, q, np.zeros(self.n_dof), K, True, self.params.geometric_stiffening)
-        return K
+        return self.evaluator.stiffness_matrix(self._q(q))
 
     def damping_forces(self, qd) -> np.ndarray:
         """Structural damping D qd, D = beta K_0 on the flexible coordinates."""
@@ -188,13 +177,7 @@ class FlexibleSpaceRobot:
 
     def strain_energy(self, q) -> float:
         """V(q) [J]."""
-        q = self._q(q)
-        if self.backend == "numpy":
-            return float(equations.strain_energy(self.params, q))
-        return float(
-            _kernel.elastic(self.fpar, self.ipar, q, np.zeros(self.n_dof), np.zeros((1, 1)), False,
-                            self.params.geometric_stiffening)
-        )
+        return self.evaluator.strain_energy(self._q(q))
 
     def kinetic_energy(self, q, qd) -> float:
         """T = 1/2 qd^T M qd [J]."""
@@ -203,10 +186,7 @@ class FlexibleSpaceRobot:
 
     def momentum(self, q, qd) -> np.ndarray:
         """(p_x [kg m/s], p_y [kg m/s], L_z [kg m^2/s]) of the whole system about the inertial origin (eq. 3-4)."""
-        q, qd = self._q(q), self._q(qd, "qd")
-        if self.backend == "numpy":
-            return equations.momentum(self.params, q, qd)
-        return self._eval(q, qd, _WANT_MOMENTUM)[3]
+        return self.evaluator.momentum(self._q(q), self._q(qd, "qd"))
 
     def generalized_forces(self, q, tau=None, f_ee=None, f_base=None) -> np.ndarray:
         """Q of eq. 2: [F_base; tau; 0] + J_ee^T F_h.
@@ -238,21 +218,14 @@ class FlexibleSpaceRobot:
         """qdd from eq. 2: M qdd = Q - c - dV/dq - D qd."""
         q, qd = self._q(q), self._q(qd, "qd")
         Q = self.generalized_forces(q, tau, f_ee, f_base)
-        if self.backend == "numpy":
-            M = equations.mass_matrix(self.params, q)
-            c = equations.velocity_forces(self.params, q, qd)
-        else:
-            M, c = self._eval(q, qd, _WANT_M | _WANT_C)[:2]
+        M, c = self.evaluator.mass_matrix_and_velocity_forces(q, qd)
         rhs = Q - c - self.elastic_forces(q) - self.damping @ qd
         return scipy.linalg.solve(M, rhs, assume_a="pos")
 
     # ----------------------------------------------------------- kinematics
     def end_effector(self, q) -> np.ndarray:
         """(x [m], y [m], angle [rad]) of the tip frame of the last link."""
-        q = self._q(q)
-        if self.backend == "numpy":
-            return equations.end_effector(self.params, q)[0]
-        return self._eval(q, np.zeros(self.n_dof), 0)[4][:3].copy()
+        return self.evaluator.end_effector(self._q(q))
 
     def end_effector_jacobian(self, q) -> np.ndarray:
         """d(x, y, angle)/dq, shape (3, n_dof)."""
@@ -260,17 +233,7 @@ class FlexibleSpaceRobot:
 
     def end_effector_state(self, q, qd):
         """(pose (3,), J (3, n_dof), dJ/dt (3, n_dof)) of the end-effector."""
-        q, qd = self._q(q), self._q(qd, "qd")
-        if self.backend == "numpy":
-            return equations.end_effector(self.params, q, qd)
-        ee = self._eval(q, qd, 0)[4]
-        n = self.n_dof
-        J = np.zeros((3, n))
-        J_dot = np.zeros((3, n))
-        J[0], J[1] = ee[3 : 3 + n], ee[3 + n : 3 + 2 * n]
-        J_dot[0], J_dot[1] = ee[3 + 2 * n : 3 + 3 * n], ee[3 + 3 * n : 3 + 4 * n]
-        J[2] = self._hand_angle_row
-        return ee[:3].copy(), J, J_dot
+        return self.evaluator.end_effector_state(self._q(q), self._q(qd, "qd"))
 
     @functools.cached_property
     def _hand_angle_row(self) -> np.ndarray:
@@ -294,17 +257,37 @@ class FlexibleSpaceRobot:
     # ------------------------------------------------- free-floating kinematics
     def generalized_jacobian(self, q, include_flex: bool = False, rows: int = 3):
         """Generalized Jacobian J* (rows, n_joints) of the end-effector under zero momentum
-        (Umetani & Yoshida 1989); with ``include_flex`` also its flexible part J*_f.
-        See ``flexcapture_env.model.momentum``."""
-        from flexcapture_env.model import momentum
+        (Umetani & Yoshida 1989), rows (x [m], y [m][, angle [rad]]) per rad of joint motion;
+        with ``include_flex`` the tuple (J*, J*_f), J*_f (rows, n_flex) its flexible part, so that
+        x_ee_dot = J* theta_dot + J*_f q_f_dot. ``rows``: 2 (position) or 3 (position and hand
+        angle). Equations: ``flexcapture_env.model.momentum``."""
+        if rows not in (2, 3):
+            raise ValueError(f"rows must be 2 (x, y) or 3 (x, y, angle), got {rows!r}")
+        _, _, J_star, J_star_f = self.evaluator.free_floating_maps(self._q(q))
+        if not include_flex:
+            return J_star[:rows]
+        return J_star[:rows], J_star_f[:rows]
 
-        return momentum.generalized_jacobian(self, self._q(q), include_flex=include_flex, rows=rows)
+    def base_velocity(self, q, qd_joint, qd_flex=None, momentum=None) -> np.ndarray:
+        """Base velocity (x0_dot [m/s], y0_dot [m/s], theta0_dot [rad/s]) of eq. 5-6.
 
-    def base_velocity(self, q, qd_joint, qd_flex=None):
-        """Base velocity (x0_dot, y0_dot, theta0_dot) of eq. 6 at zero momentum."""
-        from flexcapture_env.model import momentum
-
-        return momentum.base_velocity(self, self._q(q), qd_joint, qd_flex)
+        :param qd_joint: joint rates (n_joints,) [rad/s].
+        :param qd_flex: flexible rates (n_flex,) [m/s, rad/s]; zero (rigid) if None.
+        :param momentum: (p_x [kg m/s], p_y [kg m/s], L_z [kg m^2/s]) about the inertial origin;
+            zero (the paper's case) if None. Non-zero momentum adds M_bb^-1 h_b (module docstring
+            of ``flexcapture_env.model.momentum``).
+        """
+        q = self._q(q)
+        n_flex = self.flex_slice.stop - self.flex_slice.start
+        qd_joint = as_finite_vector(qd_joint, self.n_joints, "qd_joint")
+        qd_flex = np.zeros(n_flex) if qd_flex is None else as_finite_vector(qd_flex, n_flex, "qd_flex")
+        M = self.mass_matrix(q)
+        b, j, f = self.base_slice, self.joint_slice, self.flex_slice
+        h = -(M[b, j] @ qd_joint + M[b, f] @ qd_flex)
+        if momentum is not None:
+            p_x, p_y, L_z = as_finite_vector(momentum, 3, "momentum")
+            h = h + np.array([p_x, p_y, L_z - q[0] * p_y + q[1] * p_x])
+        return scipy.linalg.solve(M[b, b], h, assume_a="pos")
 
     # ------------------------------------------------------------ modal
     def _free_indices(self, fixed: Sequence[int] | None) -> np.ndarray:
