@@ -556,6 +556,9 @@ class SimulationConfig(Section):
 
     dt_s: float = param("integration time step", "s", "positive", default=1e-3)
     t_final_s: float = param("duration of the demo run", "s", "positive", default=5.0)
+    integrator: str = param("the robot's integrator: avf (average vector field, energy-exact) or midpoint "
+                            "(projected implicit midpoint, cheaper, dissipative without damping); "
+                            "flexcapture_env.sim.stepper", choices=("avf", "midpoint"), default="avf")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -106,7 +106,8 @@ class CaptureMission:
             raise ValueError(f"{config.source}: mission.control_period_s = {self.settings.control_period_s} must be "
                              f"a multiple of simulation.dt_s = {dt}")
         q0, qd0 = self.plant.zero_state()
-        self.world = CaptureWorld(self.plant, self.target, config.contact, config.capture, dt, q0, qd0)
+        self.world = CaptureWorld(self.plant, self.target, config.contact, config.capture, dt, q0, qd0,
+                                  integrator=config.simulation.integrator)
         self.phase = Phase.OBSERVE
         self.failure: str | None = None
         self.history = MissionHistory()

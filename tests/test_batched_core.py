@@ -174,17 +174,18 @@ def _pack_world(world):
                 work=avf_workspace(n, n))
 
 
-@pytest.mark.parametrize("name, dt", [("three_link", 0.005), ("paper_2link", 0.001)])
-def test_world_period_replays_the_readable_world(name: str, dt: float) -> None:
+@pytest.mark.parametrize("name, dt, integrator", [("three_link", 0.005, "avf"), ("paper_2link", 0.001, "avf"),
+                                                  ("three_link", 0.0025, "midpoint")])
+def test_world_period_replays_the_readable_world(name: str, dt: float, integrator: str) -> None:
     """The readable mission's torques, period by period, replayed through ``world_period``:
     the state, target, contact force, peak force, impulse and capture time agree each period."""
     import dataclasses
 
     from flexcapture_env.sim import _world_kernel as wk
-    from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL
+    from flexcapture_env.sim.stepper import INTEGRATORS, NEWTON_MAX_ITER, NEWTON_TOL
 
     cfg = load_config(name)
-    cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=dt))
+    cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=dt, integrator=integrator))
     m = CaptureMission(cfg)
     k = _pack_world(m.world)
     joints = np.ascontiguousarray(np.arange(m.plant.n_dof)[m.plant.joint_slice], dtype=np.int64)
@@ -193,7 +194,8 @@ def test_world_period_replays_the_readable_world(name: str, dt: float) -> None:
         m.apply(tau)
         wk.world_period(k["fpar"], k["ipar"], k["D"], k["free"], k["angle_row"], k["mount"], k["reach"], k["q"],
                         k["qd"], k["p"], tau, joints, dt, m.n_sub, m.world.n_contact_substeps, k["con"], k["tgt"],
-                        k["cap"], k["ws"], k["forces"], k["contact"], NEWTON_TOL, NEWTON_MAX_ITER, k["work"])
+                        k["cap"], k["ws"], k["forces"], k["contact"], NEWTON_TOL, NEWTON_MAX_ITER, k["work"],
+                        INTEGRATORS.index(integrator))
         ws, w = k["ws"], m.world
         label = f"t = {w.t:.3f}"
         assert ws[wk.W_T] == pytest.approx(w.t, abs=1e-12), label
@@ -284,3 +286,11 @@ def test_core_episodes_equal_the_readable_path_random_residual() -> None:
     from flexcapture_env.registration import ENV_KWARGS
 
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, [3, 4], 5))
+
+
+@pytest.mark.parametrize("integrator, dt", [("avf", 0.005), ("midpoint", 0.0025)])
+def test_core_episodes_equal_the_readable_path_per_integrator(integrator: str, dt: float) -> None:
+    """Either integrator, random residuals: the core equals the readable path run with the same
+    integrator and step."""
+    _assert_pairs(_episode_pair({"config": "three_link", "integrator": integrator, "physics_dt_s": dt,
+                                 "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}, [6], 7))

@@ -25,7 +25,9 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.control._kernel import rigid_equivalent_state
-from flexcapture_env.model._kernel import _lu_factor, _lu_solve, dynamics
+from flexcapture_env.model._kernel import dynamics
+from flexcapture_env.model._linalg import lu_factor, lu_solve
+from flexcapture_env.model.parameters import I_N_DOF
 
 OK = 0
 SINGULAR_BASE = 1
@@ -135,7 +137,7 @@ def impedance_torque(fpar, ipar, angle_row, q, qd, joints, base, flex, x_d, x_d_
     :param inertia, damping, stiffness: D_pc [kg], K_dc [N s/m], K_pc [N/m] per axis (2,).
     :param null_damping: k_null [1/s] (self-motion damping of a redundant arm).
     """
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     nj = joints.shape[0]
     nb = base.shape[0]
     ok, y, w, Mt_jj, bias, coupling, p = rigid_equivalent_state(fpar, ipar, q, qd, joints, base, flex)
@@ -157,7 +159,7 @@ def impedance_torque(fpar, ipar, angle_row, q, qd, joints, base, flex, x_d, x_d_
         for k in range(nb):
             for m in range(nb):
                 lu_bb[k, m] = M[base[k], base[m]]
-        if not _lu_factor(lu_bb, piv_bb):
+        if not lu_factor(lu_bb, piv_bb):
             return SINGULAR_BASE
         rhs = np.empty(nb)
         for k in range(nb):
@@ -165,7 +167,7 @@ def impedance_torque(fpar, ipar, angle_row, q, qd, joints, base, flex, x_d, x_d_
             for a in range(nj):
                 acc -= M[base[k], joints[a]] * w[a]
             rhs[k] = acc
-        _lu_solve(lu_bb, piv_bb, rhs)
+        lu_solve(lu_bb, piv_bb, rhs)
         for k in range(nb):
             qd_r[base[k]] = rhs[k]
     # reduced dynamics of the rigid arm (passive = base): h on those rows is the velocity force
@@ -184,7 +186,7 @@ def impedance_torque(fpar, ipar, angle_row, q, qd, joints, base, flex, x_d, x_d_
         for k in range(nb):
             col[k] = M[base[k], joints[a]] if a < nj else h[base[k]]
         if nb > 0:
-            _lu_solve(lu_bb, piv_bb, col)
+            lu_solve(lu_bb, piv_bb, col)
         for k in range(nb):
             if a < nj:
                 A[k, a] = -col[k]
@@ -227,7 +229,7 @@ def impedance_torque(fpar, ipar, angle_row, q, qd, joints, base, flex, x_d, x_d_
             acc += J[r, base[k]] * f_hand[r]
         a_r[k] = acc
     if nb > 0:
-        _lu_solve(lu_bb, piv_bb, a_r)
+        lu_solve(lu_bb, piv_bb, a_r)
     drift = np.empty(_ROWS)
     for r in range(_ROWS):
         acc = 0.0
@@ -239,14 +241,14 @@ def impedance_torque(fpar, ipar, angle_row, q, qd, joints, base, flex, x_d, x_d_
     # eq. 16 with the reduced inertia as weight: a_j = W^-1 J*^T (J* W^-1 J*^T)^-1 (x_cmd - drift)
     lu_w = M_red.copy()
     piv_w = np.empty(nj, np.int64)
-    if not _lu_factor(lu_w, piv_w):
+    if not lu_factor(lu_w, piv_w):
         return SINGULAR_BASE
     W_inv_Jt = np.empty((nj, _ROWS))
     colj = np.empty(nj)
     for r in range(_ROWS):
         for a in range(nj):
             colj[a] = J_star[r, a]
-        _lu_solve(lu_w, piv_w, colj)
+        lu_solve(lu_w, piv_w, colj)
         for a in range(nj):
             W_inv_Jt[a, r] = colj[a]
     task = np.empty((_ROWS, _ROWS))

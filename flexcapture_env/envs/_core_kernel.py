@@ -42,6 +42,14 @@ from flexcapture_env.envs.rewards import (
     _SUCCEEDED,
 )
 from flexcapture_env.model._kernel import AVFWorkspace, dynamics, elastic
+from flexcapture_env.model.parameters import (
+    F_GEOMETRIC,
+    F_PAYLOAD_INERTIA,
+    F_PAYLOAD_MASS,
+    F_PAYLOAD_OFFSET_X,
+    F_PAYLOAD_OFFSET_Y,
+    I_N_DOF,
+)
 from flexcapture_env.planning._reference_kernel import cartesian_reference, joint_reference
 from flexcapture_env.sim import _world_kernel as wk
 from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL
@@ -62,8 +70,8 @@ STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 (S_DT, S_PERIOD, S_N_STEPS, S_N_SUB, S_SWITCH_GAP, S_TIMEOUT, S_STABILISE_T, S_STABILISED_RATE, S_MASS_SCALE,
  S_CAP_INERTIA_X, S_CAP_INERTIA_Y, S_CAP_DAMPING_X, S_CAP_DAMPING_Y, S_CAP_STIFFNESS_X, S_CAP_STIFFNESS_Y,
  S_NULL_DAMPING, S_SINGULAR, S_IMPEDANCE, S_RESIDUAL, S_REACH_LIMIT, S_MOUNT_X, S_MOUNT_Y, S_VIBRATION_WINDOW,
- S_TIME_TOL) = range(24)
-N_SETTINGS = 24
+ S_TIME_TOL, S_INTEGRATOR) = range(25)
+N_SETTINGS = 25
 
 # ---- per-joint gains (rows)
 G_KP, G_KD, G_STAB_KP, G_STAB_KD, G_VIBRATION, G_LIMIT, G_RESIDUAL = range(7)
@@ -73,7 +81,7 @@ N_GAINS = 7
 @njit(cache=True)
 def _hand(fpar, ipar, angle_row, q, qd, ms):
     """Hand pose and velocity of the world robot into ms[M_HAND_*]."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     ee = dynamics(fpar, ipar, q, qd, 0)[4]
     vx = 0.0
     vy = 0.0
@@ -138,10 +146,10 @@ def _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, se
     if ms[M_PHASE] == P_CAPTURE:
         if ws[wk.W_GRASPED] != 0.0:
             scale = settings[S_MASS_SCALE]
-            model_fpar[wk._PAYLOAD_MASS] = plant_fpar[wk._PAYLOAD_MASS] * scale
-            model_fpar[wk._PAYLOAD_INERTIA] = plant_fpar[wk._PAYLOAD_INERTIA] * scale
-            model_fpar[wk._PAYLOAD_X] = plant_fpar[wk._PAYLOAD_X]
-            model_fpar[wk._PAYLOAD_Y] = plant_fpar[wk._PAYLOAD_Y]
+            model_fpar[F_PAYLOAD_MASS] = plant_fpar[F_PAYLOAD_MASS] * scale
+            model_fpar[F_PAYLOAD_INERTIA] = plant_fpar[F_PAYLOAD_INERTIA] * scale
+            model_fpar[F_PAYLOAD_OFFSET_X] = plant_fpar[F_PAYLOAD_OFFSET_X]
+            model_fpar[F_PAYLOAD_OFFSET_Y] = plant_fpar[F_PAYLOAD_OFFSET_Y]
             for a in range(joints.shape[0]):
                 theta_hold[a] = q[joints[a]]
             ms[M_PHASE] = P_STABILISE
@@ -182,8 +190,8 @@ def _record(plant_fpar, ipar, q, tau, ms, ws, ring, settings):
     for a in range(tau.shape[0]):
         acc += tau[a] * tau[a]
     ms[M_EFFORT] += acc
-    n = ipar[1]
-    energy = elastic(plant_fpar, ipar, q, np.zeros(n), np.zeros((1, 1)), False, plant_fpar[4] != 0.0)
+    n = ipar[I_N_DOF]
+    energy = elastic(plant_fpar, ipar, q, np.zeros(n), np.zeros((1, 1)), False, plant_fpar[F_GEOMETRIC] != 0.0)
     ms[M_STRAIN] = energy
     head = int(ms[M_RING_HEAD])
     ring[head, 0] = t
@@ -260,15 +268,15 @@ def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joint
             effort += r * r
     wk.world_period(plant_fpar, ipar, D, free, angle_row, settings[S_MOUNT_X:S_MOUNT_Y + 1], settings[S_REACH_LIMIT],
                     q, qd, p, tau_applied, joints, settings[S_DT], int(settings[S_N_STEPS]), int(settings[S_N_SUB]),
-                    con, tgt, cap, ws, forces, contact, NEWTON_TOL, NEWTON_MAX_ITER, work)
+                    con, tgt, cap, ws, forces, contact, NEWTON_TOL, NEWTON_MAX_ITER, work, int(settings[S_INTEGRATOR]))
     diverged = ws[wk.W_FAILURE] == wk.FAIL_DIVERGED
     _hand(plant_fpar, ipar, angle_row, q, qd, ms)
     if not diverged:  # the readable path raises out of the world: no phase update, no history row
         _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, settings)
         _record(plant_fpar, ipar, q, tau_applied, ms, ws, ring, settings)
     else:
-        ms[M_STRAIN] = elastic(plant_fpar, ipar, q, np.zeros(ipar[1]), np.zeros((1, 1)), False,
-                               plant_fpar[4] != 0.0)
+        ms[M_STRAIN] = elastic(plant_fpar, ipar, q, np.zeros(ipar[I_N_DOF]), np.zeros((1, 1)), False,
+                               plant_fpar[F_GEOMETRIC] != 0.0)
     finished = ms[M_PHASE] == P_DONE or ms[M_PHASE] == P_FAILED
     if not diverged and not finished and ws[wk.W_T] >= ms[M_TIME_LIMIT] - settings[S_TIME_TOL]:
         ms[M_TRUNCATED] = 1.0

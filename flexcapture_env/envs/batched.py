@@ -30,6 +30,7 @@ from flexcapture_env.mission import Phase
 from flexcapture_env.planning._reference_kernel import spline_arrays
 from flexcapture_env.sim import _contact_kernel as ck
 from flexcapture_env.sim import _world_kernel as wk
+from flexcapture_env.sim.stepper import INTEGRATORS
 
 
 class BatchedCapture:
@@ -91,6 +92,7 @@ class BatchedCapture:
         s[core.S_MOUNT_X:core.S_MOUNT_Y + 1] = plant.params.joint1_mount_m
         s[core.S_VIBRATION_WINDOW] = VIBRATION_WINDOW_S
         s[core.S_TIME_TOL] = TIME_TOLERANCE_S
+        s[core.S_INTEGRATOR] = INTEGRATORS.index(cfg.simulation.integrator)
         self.settings = s
         g = np.zeros((core.N_GAINS, nj))
         g[core.G_KP] = np.broadcast_to(control.joint_kp_1_s2, nj)

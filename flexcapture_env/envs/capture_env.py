@@ -35,7 +35,7 @@ from flexcapture_env.envs.rewards import COL, INPUTS, RewardFunction
 from flexcapture_env.mission import CaptureMission, Phase
 from flexcapture_env.naming import quote_with_hints
 from flexcapture_env.sim.capture import ContactTooStiff
-from flexcapture_env.sim.stepper import SimulationDiverged
+from flexcapture_env.sim.stepper import INTEGRATORS, SimulationDiverged
 
 #: short failure codes in ``info["failure"]`` (``time_limit``: truncated at the mission's time limit)
 FAILURE_CODES = ("force_limit", "escaped", "timeout", "not_stabilised", "diverged", "time_limit")
@@ -82,6 +82,7 @@ class EnvOptions:
     config: object = "three_link"
     control_frequency_hz: float | None = None
     physics_dt_s: float | None = None
+    integrator: str | None = None
     action_mode: str = "residual"
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
     reward_weights: Mapping | None = None
@@ -117,6 +118,8 @@ class EnvOptions:
             raise ValueError(f"action_mode must be one of {ACTION_MODES}, got {self.action_mode!r}")
         if self.engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {self.engine!r}")
+        if self.integrator is not None and self.integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be None (the config's) or one of {INTEGRATORS}, got {self.integrator!r}")
         if not (isinstance(self.residual_scale, (int, float)) and np.isfinite(self.residual_scale)
                 and 0 < self.residual_scale <= 2):
             raise ValueError(f"residual_scale must be a fraction of the torque limit in (0, 2], got "
@@ -170,6 +173,8 @@ class EnvOptions:
                 cfg.mission, control_period_s=1.0 / float(self.control_frequency_hz)))
         if self.physics_dt_s is not None:
             cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=float(self.physics_dt_s)))
+        if self.integrator is not None:
+            cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, integrator=self.integrator))
         dt, period = cfg.simulation.dt_s, cfg.mission.control_period_s
         n_sub = int(round(period / dt))
         if n_sub < 1 or abs(n_sub * dt - period) > 1e-9:

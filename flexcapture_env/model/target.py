@@ -73,8 +73,13 @@ class TargetBody:
             return
         self.pose = self.pose + h * self.velocity
 
-    def advance(self, force: np.ndarray, point: np.ndarray, h: float) -> None:
-        """Apply ``force`` [N] at ``point`` [m] for ``h`` seconds (held constant)."""
+    def advance(self, force: np.ndarray, point: np.ndarray, h: float, position_rule: str = "trapezoid") -> None:
+        """Apply ``force`` [N] at ``point`` [m] for ``h`` seconds (held constant).
+
+        ``position_rule``: ``"trapezoid"`` moves the centre of mass by h (v0 + v1)/2 (beside the
+        AVF robot step); ``"new_velocity"`` by h v1, which changes the target's momentum about the
+        origin by exactly (h force, h point x force), the negative of what the projected midpoint
+        robot step receives from the opposite force (``sim._midpoint_kernel``)."""
         if self.anchored:
             return
         m, I = self.config.mass_kg, self.config.inertia_kgm2
@@ -82,4 +87,9 @@ class TargetBody:
         torque = r[0] * force[1] - r[1] * force[0]
         v0 = self.velocity.copy()
         self.velocity = v0 + h * np.array([force[0] / m, force[1] / m, torque / I])
-        self.pose = self.pose + 0.5 * h * (v0 + self.velocity)
+        pose = self.pose + 0.5 * h * (v0 + self.velocity)
+        if position_rule == "new_velocity":
+            pose[:2] = self.pose[:2] + h * self.velocity[:2]
+        elif position_rule != "trapezoid":
+            raise ValueError(f"position_rule must be 'trapezoid' or 'new_velocity', got {position_rule!r}")
+        self.pose = pose

@@ -26,9 +26,12 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.model._kernel import avf_step, dynamics
+from flexcapture_env.sim._midpoint_kernel import midpoint_run
 from flexcapture_env.model.parameters import I_N_DOF
 
 DONE, GRASP, STIFFNESS, FORCE_LIMIT, NEWTON_FAILED = 0, 1, 2, 3, 4
+#: the robot's step in a substep (``stepper.INTEGRATORS``' order): AVF, projected midpoint
+AVF, MIDPOINT = 0, 1
 
 # contact parameters (CON_*), target parameters (TGT_*), capture parameters (CAP_*): packed
 # float arrays, built by ``CaptureWorld``
@@ -136,13 +139,36 @@ def _contact(con, tgt, pose_v, t_pose, t_vel, out):
 
 
 @njit(cache=True)
+def push_target(t_pose, t_vel, tgt, px, py, fx, fy, h, integrator):
+    """``TargetBody.advance``: the force (fx, fy) [N] held at (px, py) [m] for h [s]. With the
+    midpoint robot step the position follows the new velocity (x1 = x0 + h v1), so that the
+    target's momentum changes by exactly -(h F, h p* x F): the robot's projected step receives
+    the opposite exactly; with the AVF the trapezoid h (v0 + v1)/2."""
+    m, inertia = tgt[TGT_MASS], tgt[TGT_INERTIA]
+    rx, ry = px - t_pose[0], py - t_pose[1]
+    torque = rx * fy - ry * fx
+    v0x, v0y, w0 = t_vel[0], t_vel[1], t_vel[2]
+    t_vel[0] = v0x + h * (fx / m)
+    t_vel[1] = v0y + h * (fy / m)
+    t_vel[2] = w0 + h * (torque / inertia)
+    if integrator == MIDPOINT:
+        t_pose[0] = t_pose[0] + h * t_vel[0]
+        t_pose[1] = t_pose[1] + h * t_vel[1]
+    else:
+        t_pose[0] = t_pose[0] + 0.5 * h * (v0x + t_vel[0])
+        t_pose[1] = t_pose[1] + 0.5 * h * (v0y + t_vel[1])
+    t_pose[2] = t_pose[2] + 0.5 * h * (w0 + t_vel[2])
+
+
+@njit(cache=True)
 def contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, check_from, checked, t0,
-                     con, tgt, cap, t_pose, t_vel, timer, forces_out, contact_out, tol, max_iter, work):
+                     con, tgt, cap, t_pose, t_vel, timer, forces_out, contact_out, tol, max_iter, work, integrator):
     """Substeps j0 .. n_sub - 1 of one contact step (module docstring); the capture condition is
-    checked from substep ``check_from`` on, the stiffness check is due unless ``checked``.
-    Updates q, qd, p, the target state t_pose, t_vel and the grasp timer in place, writes each
-    substep's force on the hand to forces_out[j] (rows not stepped are left alone) and the last
-    contact evaluated to contact_out. Returns (status, j)."""
+    checked from substep ``check_from`` on, the stiffness check is due unless ``checked``; the
+    robot steps with ``integrator`` (``AVF`` / ``MIDPOINT``). Updates q, qd, p, the target state
+    t_pose, t_vel and the grasp timer in place, writes each substep's force on the hand to
+    forces_out[j] (rows not stepped are left alone) and the last contact evaluated to
+    contact_out. Returns (status, j)."""
     n = ipar[I_N_DOF]
     J = np.empty((3, n))
     pose_v = np.empty(6)
@@ -170,8 +196,13 @@ def contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, 
         for i in range(n):
             Qc[i] = Q[i] + J[0, i] * fx + J[1, i] * fy + J[2, i] * moment
             q1c[i] = q[i]
-        status = avf_step(fpar, ipar, D, q, qd, p, Qc, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work)
-        if status < 0:
+        if integrator == MIDPOINT:
+            q1[:] = q
+            qd1[:] = qd
+            p1[:] = p
+            if midpoint_run(fpar, ipar, D, q1, qd1, p1, Qc, h, 1, free, tol, max_iter, work) < 0:
+                return NEWTON_FAILED, j
+        elif avf_step(fpar, ipar, D, q, qd, p, Qc, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work) < 0:
             return NEWTON_FAILED, j
         for i in range(n):
             q[i] = q1[i]
@@ -179,16 +210,7 @@ def contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, 
             p[i] = p1[i]
         # -F on the target at p*
         if tgt[TGT_ANCHORED] == 0.0:
-            m, inertia = tgt[TGT_MASS], tgt[TGT_INERTIA]
-            rx, ry = contact_out[3] - t_pose[0], contact_out[4] - t_pose[1]
-            torque = rx * (-fy) - ry * (-fx)
-            v0x, v0y, w0 = t_vel[0], t_vel[1], t_vel[2]
-            t_vel[0] = v0x + h * (-fx / m)
-            t_vel[1] = v0y + h * (-fy / m)
-            t_vel[2] = w0 + h * (torque / inertia)
-            t_pose[0] = t_pose[0] + 0.5 * h * (v0x + t_vel[0])
-            t_pose[1] = t_pose[1] + 0.5 * h * (v0y + t_vel[1])
-            t_pose[2] = t_pose[2] + 0.5 * h * (w0 + t_vel[2])
+            push_target(t_pose, t_vel, tgt, contact_out[3], contact_out[4], -fx, -fy, h, integrator)
         forces_out[j, 0] = fx
         forces_out[j, 1] = fy
         if math.hypot(fx, fy) > cap[CAP_FORCE]:

@@ -26,9 +26,18 @@ import math
 import numpy as np
 from numba import njit
 
-from flexcapture_env.model._kernel import _lu_factor, _lu_solve, avf_step, dynamics
+from flexcapture_env.model._kernel import avf_step, dynamics
+from flexcapture_env.model._linalg import lu_factor, lu_solve
+from flexcapture_env.model.parameters import (
+    F_PAYLOAD_INERTIA,
+    F_PAYLOAD_MASS,
+    F_PAYLOAD_OFFSET_X,
+    F_PAYLOAD_OFFSET_Y,
+    I_N_DOF,
+)
 from flexcapture_env.sim import _contact_kernel as ck
 from flexcapture_env.sim._contact_kernel import CONTACT_MARGIN_M, CONTACT_STABILITY_LIMIT
+from flexcapture_env.sim._midpoint_kernel import midpoint_run
 from flexcapture_env.sim.stepper import MAX_HALVINGS
 
 # ---- the world's scalars per robot (one row of the batched state)
@@ -41,55 +50,67 @@ N_WORLD = 24
 FAIL_NONE, FAIL_FORCE, FAIL_ESCAPED, FAIL_TIMEOUT, FAIL_NOT_STABILISED, FAIL_DIVERGED = range(6)
 #: W_FAIL_VALUE of a divergence: the cause
 DIVERGED_NEWTON, DIVERGED_CONTACT_STIFF = 1.0, 2.0
-#: payload entries of the packed parameters (``RobotParameters.packed``): mass, inertia, offset x, y
-_PAYLOAD_MASS, _PAYLOAD_INERTIA, _PAYLOAD_X, _PAYLOAD_Y = 6, 7, 8, 9
 
 
 @njit(cache=True)
-def avf_advance(fpar, ipar, D, free, q, qd, p, Q, h, n_steps, tol, max_iter, work):
-    """``n_steps`` AVF steps of h with Q held, each retried by halving (``Stepper.advance``).
-    Updates q, qd, p in place; False when a step failed even as 2**MAX_HALVINGS substeps."""
-    n = ipar[1]
+def _steps(fpar, ipar, D, free, q, qd, p, Q, h, n_steps, tol, max_iter, work, integrator):
+    """``n_steps`` steps of h by ``integrator`` in place (q, qd, p untouched on failure); success."""
+    if integrator == ck.MIDPOINT:
+        qs, qds, ps = q.copy(), qd.copy(), p.copy()
+        if midpoint_run(fpar, ipar, D, qs, qds, ps, Q, h, n_steps, free, tol, max_iter, work) < 0:
+            return False
+        q[:] = qs
+        qd[:] = qds
+        p[:] = ps
+        return True
+    n = ipar[I_N_DOF]
     q1 = np.empty(n)
     p1 = np.empty(n)
     qd1 = np.empty(n)
     q1c = q.copy()
     qd1c = np.zeros(n)
-    qs = np.empty(n)
-    qds = np.empty(n)
-    ps = np.empty(n)
+    qs, qds, ps = q.copy(), qd.copy(), p.copy()
     for _ in range(n_steps):
-        status = avf_step(fpar, ipar, D, q, qd, p, Q, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work)
-        if status >= 0:
-            q[:] = q1
-            qd[:] = qd1
-            p[:] = p1
-            continue
-        done = False
-        for halvings in range(1, MAX_HALVINGS + 1):
-            work.acc[:] = 0.0
-            n_sub = 2**halvings
-            qs[:] = q
-            qds[:] = qd
-            ps[:] = p
-            ok = True
-            for _j in range(n_sub):
-                status = avf_step(fpar, ipar, D, qs, qds, ps, Q, h / n_sub, free, q1c, qd1c, tol, max_iter, q1, p1,
-                                  qd1, work)
-                if status < 0:
-                    ok = False
-                    break
-                qs[:] = q1
-                qds[:] = qd1
-                ps[:] = p1
-            if ok:
-                q[:] = qs
-                qd[:] = qds
-                p[:] = ps
-                done = True
-                break
-        if not done:
-            work.acc[:] = 0.0
+        if avf_step(fpar, ipar, D, qs, qds, ps, Q, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work) < 0:
+            return False
+        qs[:] = q1
+        qds[:] = qd1
+        ps[:] = p1
+    q[:] = qs
+    qd[:] = qds
+    p[:] = ps
+    return True
+
+
+@njit(cache=True)
+def _retry_by_halving(fpar, ipar, D, free, q, qd, p, Q, h, tol, max_iter, work, integrator):
+    """One step of h as 2, 4, ... 2**MAX_HALVINGS substeps, the acceleration estimate reset before
+    each try (``Stepper._step_with_retries``); in place, success."""
+    for halvings in range(1, MAX_HALVINGS + 1):
+        work.acc[:] = 0.0
+        n_sub = 2**halvings
+        if _steps(fpar, ipar, D, free, q, qd, p, Q, h / n_sub, n_sub, tol, max_iter, work, integrator):
+            return True
+    work.acc[:] = 0.0
+    return False
+
+
+@njit(cache=True)
+def physics_advance(fpar, ipar, D, free, q, qd, p, Q, h, n_steps, tol, max_iter, work, integrator):
+    """``n_steps`` steps of h with Q held, as ``Stepper.advance`` does them: the midpoint step in
+    one call (q_dot solved at its end), redone step by step with halving retries if it fails; the
+    AVF step by step, a failed step retried by halving. Updates q, qd, p in place; False when a
+    step failed even as 2**MAX_HALVINGS substeps."""
+    if integrator == ck.MIDPOINT:
+        if _steps(fpar, ipar, D, free, q, qd, p, Q, h, n_steps, tol, max_iter, work, integrator):
+            return True
+        for _ in range(n_steps):
+            if not _retry_by_halving(fpar, ipar, D, free, q, qd, p, Q, h, tol, max_iter, work, integrator):
+                return False
+        return True
+    for _ in range(n_steps):
+        if not _steps(fpar, ipar, D, free, q, qd, p, Q, h, 1, tol, max_iter, work, integrator) and \
+                not _retry_by_halving(fpar, ipar, D, free, q, qd, p, Q, h, tol, max_iter, work, integrator):
             return False
     return True
 
@@ -150,7 +171,7 @@ def _record_forces(ws, forces, j0, j1, h, t, cap):
 @njit(cache=True)
 def _attach(fpar, ipar, q, qd, p, pose_v, J, tgt, ws, t, work):
     """``CaptureWorld.attach``: the target becomes the hand's payload; momentum-conserving jump."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     wx, wy = ws[W_TX] - pose_v[0], ws[W_TY] - pose_v[1]
     c, s = math.cos(pose_v[2]), math.sin(pose_v[2])
     off_x, off_y = c * wx + s * wy, -s * wx + c * wy
@@ -165,15 +186,15 @@ def _attach(fpar, ipar, q, qd, p, pose_v, J, tgt, ws, t, work):
         jx = J[0, i] - wy * J[2, i]
         jy = J[1, i] + wx * J[2, i]
         p_new[i] = acc + jx * (m * ws[W_TVX]) + jy * (m * ws[W_TVY]) + J[2, i] * (inertia * ws[W_TW])
-    fpar[_PAYLOAD_MASS] = m
-    fpar[_PAYLOAD_INERTIA] = inertia
-    fpar[_PAYLOAD_X] = off_x
-    fpar[_PAYLOAD_Y] = off_y
+    fpar[F_PAYLOAD_MASS] = m
+    fpar[F_PAYLOAD_INERTIA] = inertia
+    fpar[F_PAYLOAD_OFFSET_X] = off_x
+    fpar[F_PAYLOAD_OFFSET_Y] = off_y
     M_new = dynamics(fpar, ipar, q, qd, 1)[0]
     piv = np.empty(n, np.int64)
-    if not _lu_factor(M_new, piv):
+    if not lu_factor(M_new, piv):
         return False
-    _lu_solve(M_new, piv, p_new)
+    lu_solve(M_new, piv, p_new)
     qd[:] = p_new
     M_new = dynamics(fpar, ipar, q, qd, 1)[0]
     for i in range(n):
@@ -195,7 +216,7 @@ def _contact_too_stiff(fpar, ipar, q, J, contact, con, tgt, cap, h, ws):
     """``CaptureWorld._check_stiffness``: h omega (or h c/m) of the contact linearised at the
     force limit, with the reduced mass of hand and target along the normal, above
     CONTACT_STABILITY_LIMIT (the readable world raises ``ContactTooStiff``)."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     M = dynamics(fpar, ipar, q, np.zeros(n), 1)[0]
     nx, ny = contact[1], contact[2]
     Jn = np.empty(n)
@@ -203,9 +224,9 @@ def _contact_too_stiff(fpar, ipar, q, J, contact, con, tgt, cap, h, ws):
         Jn[i] = nx * J[0, i] + ny * J[1, i]
     x = Jn.copy()
     piv = np.empty(n, np.int64)
-    if not _lu_factor(M, piv):
+    if not lu_factor(M, piv):
         return True
-    _lu_solve(M, piv, x)
+    lu_solve(M, piv, x)
     inv_robot = 0.0
     for i in range(n):
         inv_robot += Jn[i] * x[i]
@@ -226,7 +247,7 @@ def _contact_too_stiff(fpar, ipar, q, J, contact, con, tgt, cap, h, ws):
 
 @njit(cache=True)
 def _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, tgt, cap, ws, forces, contact,
-                  J, pose_v, tol, max_iter, work):
+                  J, pose_v, tol, max_iter, work, integrator):
     """One physics step in contact substeps (``CaptureWorld._contact_step_compiled``)."""
     h = dt / n_sub
     t = ws[W_T]
@@ -238,7 +259,7 @@ def _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, t
     while True:
         status, j = ck.contact_substeps(fpar, ipar, D, free, angle_row, q, qd, p, Q, h, n_sub, j0, check_from,
                                         checked, t, con, tgt, cap, t_pose, t_vel, timer, forces, contact, tol,
-                                        max_iter, work)
+                                        max_iter, work, integrator)
         ws[W_GAP] = contact[0]
         _record_forces(ws, forces, j0, j + 1 if status == ck.FORCE_LIMIT else j, h, t, cap)
         if status == ck.DONE or status == ck.FORCE_LIMIT:
@@ -249,7 +270,7 @@ def _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, t
             if not _attach(fpar, ipar, q, qd, p, pose_v, J, tgt, ws, t + j * h, work):
                 _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, t + j * h)
                 return
-            if not avf_advance(fpar, ipar, D, free, q, qd, p, Q, (n_sub - j) * h, 1, tol, max_iter, work):
+            if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, (n_sub - j) * h, 1, tol, max_iter, work, integrator):
                 _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, t + j * h)
             return
         if status == ck.STIFFNESS:
@@ -267,11 +288,12 @@ def _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, t
             checked = True
         moment = (contact[3] - pose_v[0]) * fy - (contact[4] - pose_v[1]) * fx
         Qc = Q + J[0] * fx + J[1] * fy + J[2] * moment
-        if not avf_advance(fpar, ipar, D, free, q, qd, p, Qc, h, 1, tol, max_iter, work):
+        if not physics_advance(fpar, ipar, D, free, q, qd, p, Qc, h, 1, tol, max_iter, work, integrator):
             _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, t + j * h)
             return
         if tgt[ck.TGT_ANCHORED] == 0.0:
-            _push_target(ws, tgt, contact, -fx, -fy, h)
+            ck.push_target(ws[W_TX:W_TX + 3], ws[W_TVX:W_TVX + 3], tgt, contact[3], contact[4], -fx, -fy, h,
+                           integrator)
         forces[j, 0] = fx
         forces[j, 1] = fy
         _record_forces(ws, forces, j, j + 1, h, t, cap)
@@ -281,27 +303,13 @@ def _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, t
 
 
 @njit(cache=True)
-def _push_target(ws, tgt, contact, fx, fy, h):
-    """``TargetBody.advance``: a constant force (fx, fy) at the contact point over h."""
-    m, inertia = tgt[ck.TGT_MASS], tgt[ck.TGT_INERTIA]
-    rx, ry = contact[3] - ws[W_TX], contact[4] - ws[W_TY]
-    torque = rx * fy - ry * fx
-    v0x, v0y, w0 = ws[W_TVX], ws[W_TVY], ws[W_TW]
-    ws[W_TVX] = v0x + h * (fx / m)
-    ws[W_TVY] = v0y + h * (fy / m)
-    ws[W_TW] = w0 + h * (torque / inertia)
-    ws[W_TX] = ws[W_TX] + 0.5 * h * (v0x + ws[W_TVX])
-    ws[W_TY] = ws[W_TY] + 0.5 * h * (v0y + ws[W_TVY])
-    ws[W_TTH] = ws[W_TTH] + 0.5 * h * (w0 + ws[W_TW])
-
-
-@njit(cache=True)
 def world_period(fpar, ipar, D, free, angle_row, mount, reach_limit_m, q, qd, p, tau, joints, dt, n_steps, n_sub,
-                 con, tgt, cap, ws, forces, contact, tol, max_iter, work):
+                 con, tgt, cap, ws, forces, contact, tol, max_iter, work, integrator):
     """``CaptureWorld.step(tau, n_steps)``: advance one control period with the joint torques tau
-    [N m] held (module docstring). ``ws[W_FX:W_FY + 1]`` is then the mean contact force on the hand
+    [N m] held, the robot stepped by ``integrator`` (``_contact_kernel.AVF`` / ``MIDPOINT``)
+    (module docstring). ``ws[W_FX:W_FY + 1]`` is then the mean contact force on the hand
     over the period [N] and ``ws[W_STEP_FORCE]`` the largest contact force magnitude in it [N]."""
-    n = ipar[1]
+    n = ipar[I_N_DOF]
     Q = np.zeros(n)
     for a in range(joints.shape[0]):
         Q[joints[a]] = tau[a]
@@ -315,7 +323,7 @@ def world_period(fpar, ipar, D, free, angle_row, mount, reach_limit_m, q, qd, p,
     while ws[W_FAILURE] == FAIL_NONE:
         if ws[W_GRASPED] != 0.0:
             if k < n_steps:
-                if not avf_advance(fpar, ipar, D, free, q, qd, p, Q, dt, n_steps - k, tol, max_iter, work):
+                if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, dt, n_steps - k, tol, max_iter, work, integrator):
                     _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, ws[W_T])
                 ws[W_T] += (n_steps - k) * dt
             break
@@ -336,7 +344,7 @@ def world_period(fpar, ipar, D, free, angle_row, mount, reach_limit_m, q, qd, p,
         remaining = (n_steps - k) * dt
         closing = max(contact[8], 0.0)
         if contact[0] > 2.0 * rel_speed * remaining + CONTACT_MARGIN_M:
-            if not avf_advance(fpar, ipar, D, free, q, qd, p, Q, dt, n_steps - k, tol, max_iter, work):
+            if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, dt, n_steps - k, tol, max_iter, work, integrator):
                 _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, ws[W_T])
                 break
             _coast(ws, remaining)
@@ -344,13 +352,13 @@ def world_period(fpar, ipar, D, free, angle_row, mount, reach_limit_m, q, qd, p,
             _check_escape(ws, q, mount, reach_limit_m, tgt)
             break
         if contact[0] > 2.0 * max(closing, rel_speed) * dt + CONTACT_MARGIN_M:
-            if not avf_advance(fpar, ipar, D, free, q, qd, p, Q, dt, 1, tol, max_iter, work):
+            if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, dt, 1, tol, max_iter, work, integrator):
                 _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, ws[W_T])
                 break
             _coast(ws, dt)
         else:
             _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, tgt, cap, ws, forces,
-                          contact, J, pose_v, tol, max_iter, work)
+                          contact, J, pose_v, tol, max_iter, work, integrator)
         ws[W_T] += dt
         k += 1
     ws[W_FX] /= n_steps * dt

@@ -39,7 +39,11 @@ from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody
 from flexcapture_env.sim import _contact_kernel
 from flexcapture_env.sim._contact_kernel import CONTACT_MARGIN_M, CONTACT_STABILITY_LIMIT
-from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL, Stepper
+from flexcapture_env.sim.stepper import INTEGRATORS, NEWTON_MAX_ITER, NEWTON_TOL, Stepper
+
+#: how the target's position follows a contact substep beside each robot integrator
+#: (``TargetBody.advance``): the midpoint step's momentum exchange is exact with the new velocity
+_TARGET_POSITION_RULE = {"avf": "trapezoid", "midpoint": "new_velocity"}
 
 
 class ContactTooStiff(RuntimeError):
@@ -63,8 +67,10 @@ class CaptureWorld:
 
     def __init__(self, robot: FlexibleSpaceRobot, target: TargetBody, contact: ContactConfig,
                  capture: CaptureConfig, dt: float, q0: np.ndarray, qd0: np.ndarray,
-                 free: np.ndarray | None = None):
+                 free: np.ndarray | None = None, integrator: str = "avf"):
         self.free_robot = robot
+        #: the robot's integrator (``stepper.INTEGRATORS``), in free flight and in contact substeps
+        self.integrator = integrator
         self.robot = robot
         self.target = target
         self.contact_cfg = contact
@@ -72,7 +78,7 @@ class CaptureWorld:
         self.dt = float(dt)
         self.t = 0.0
         self.free = free
-        self.stepper = Stepper(robot, free)
+        self.stepper = Stepper(robot, free, integrator=integrator)
         self.state = self.stepper.start(q0, qd0)
         self._hand_cache: tuple = (None, None, None)  # (state, robot, hand state) of _hand
         self.grasped = False
@@ -230,7 +236,7 @@ class CaptureWorld:
             moment = arm[0] * F[1] - arm[1] * F[0]
             Qc = Q + J[:2].T @ F + J[2] * moment
             self.state = self.stepper.advance(self.state, Qc, self.t + j * h, h, 1)
-            self.target.advance(-F, cs.point, h)
+            self.target.advance(-F, cs.point, h, _TARGET_POSITION_RULE[self.integrator])
             self._record_forces(F[None, :], j, h)
             if self.done:
                 break
@@ -269,7 +275,8 @@ class CaptureWorld:
             status, j = ck.contact_substeps(
                 robot.fpar, robot.ipar, robot.damping, self.stepper.free, robot._hand_angle_row, q, qd, p, Q, h,
                 n_sub, j0, check_from, checked, self.t, self._contact_par, self._target_par, self._capture_par,
-                t_pose, t_vel, timer, forces, out, NEWTON_TOL, NEWTON_MAX_ITER, self.stepper.work)
+                t_pose, t_vel, timer, forces, out, NEWTON_TOL, NEWTON_MAX_ITER, self.stepper.work,
+                INTEGRATORS.index(self.integrator))
             self.state = (q.copy(), qd.copy(), p.copy())
             target.pose, target.velocity = t_pose.copy(), t_vel.copy()
             self.in_envelope_since = None if np.isnan(timer[0]) else float(timer[0])
@@ -356,7 +363,7 @@ class CaptureWorld:
         M_new = self.robot.mass_matrix(q)
         qd_new = np.zeros_like(qd)
         qd_new[free] = np.linalg.solve(M_new[np.ix_(free, free)], p_new[free])
-        self.stepper = Stepper(self.robot, self.free)
+        self.stepper = Stepper(self.robot, self.free, integrator=self.integrator)
         self.state = self.stepper.start(q, qd_new)
         self.grasp_relative_angle = float(self.target.pose[2] - pose[2])
         self.grasp_offset = offset

@@ -1,9 +1,17 @@
-"""``Stepper``: advances a robot state with the compiled AVF step (see ``_kernel.avf_step``).
+"""``Stepper``: advances a robot state with a compiled momentum-conserving integrator.
 
-The state is (q, qd, p) with p = M(q) qd the generalized momentum the integrator works on.
+The state is (q, qd, p) with p = M(q) qd the generalized momentum the integrators work on:
+
+* ``"avf"``: the average-vector-field step (``model._kernel.avf_step``): momentum exact,
+  energy to the quadrature error, Newton to ``NEWTON_TOL``;
+* ``"midpoint"``: the projected implicit-midpoint step (``sim._midpoint_kernel``): simplified
+  Newton (one matrix per step) to ``NEWTON_TOL``, base momentum rows projected onto the
+  conserved quantities (exact), symplectic; cheaper per step than the AVF.
+
 ``advance`` runs many steps of constant generalized force in one compiled call (what a
-controller with zero-order hold needs between two updates); a step whose Newton iteration
-fails is retried as 2, 4, ... 2**MAX_HALVINGS substeps before ``SimulationDiverged``.
+controller with zero-order hold needs between two updates); a step that fails (Newton not
+converged, a singular matrix, a non-finite state) is retried as 2, 4, ... 2**MAX_HALVINGS
+substeps before ``SimulationDiverged``.
 """
 from __future__ import annotations
 
@@ -13,12 +21,15 @@ import numpy as np
 
 from flexcapture_env.model import _kernel
 from flexcapture_env.model.robot import FlexibleSpaceRobot
+from flexcapture_env.sim import _midpoint_kernel
 
 #: Newton tolerance on the correction of q [m or rad] of one step.
 NEWTON_TOL = 1e-12
 NEWTON_MAX_ITER = 30
 #: A failed step is retried with 2**k substeps, k = 1 .. MAX_HALVINGS.
 MAX_HALVINGS = 4
+#: the integrators (module docstring); their number in the compiled core is the index here
+INTEGRATORS = ("avf", "midpoint")
 
 #: constraint(t, q, qd) writes the constrained coordinates' values and rates at time t.
 ConstraintFn = Callable[[float, np.ndarray, np.ndarray], None]
@@ -36,7 +47,12 @@ class Stepper:
     """
 
     def __init__(self, robot: FlexibleSpaceRobot, free: np.ndarray | None = None,
-                 constraint: ConstraintFn | None = None):
+                 constraint: ConstraintFn | None = None, integrator: str = "avf"):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"integrator must be one of {INTEGRATORS}, got {integrator!r}")
+        if integrator != "avf" and constraint is not None:
+            raise ValueError("prescribed coordinates (constraint) need integrator='avf'")
+        self.integrator = integrator
         self.robot = robot
         n = robot.n_dof
         self.free = np.ones(n, dtype=np.bool_) if free is None else np.asarray(free, dtype=np.bool_).copy()
@@ -66,10 +82,12 @@ class Stepper:
         r = self.robot
         n = r.n_dof
         Q = np.ascontiguousarray(Q, dtype=float)
-        q_out = np.empty((n_steps, n)) if q_out is None else q_out
-        qd_out = np.empty((n_steps, n)) if qd_out is None else qd_out
         iters = np.zeros(n_steps, dtype=np.int64) if iterations_out is None else iterations_out
         self.iterations = 0
+        if self.integrator == "midpoint":
+            return self._advance_midpoint(state, Q, t0, dt, n_steps, q_out, qd_out, iters)
+        q_out = np.empty((n_steps, n)) if q_out is None else q_out
+        qd_out = np.empty((n_steps, n)) if qd_out is None else qd_out
         if self.constraint is None:
             q, qd, p = (a.copy() for a in state)
             done = _kernel.avf_run(r.fpar, r.ipar, r.damping, q, qd, p, Q, dt, n_steps, self.free,
@@ -86,6 +104,54 @@ class Stepper:
             iters[k] = self.iterations - before
             q_out[k], qd_out[k] = state[0], state[1]
         return state
+
+    def _advance_midpoint(self, state, Q, t0, dt, n_steps, q_out, qd_out, iters):
+        """``advance`` with the projected midpoint step: the whole run in one call when no
+        intermediate state is asked for, else step by step; a failed call is retried by halving."""
+        r = self.robot
+        per_step = q_out is not None or qd_out is not None
+        chunks = [(k, 1) for k in range(n_steps)] if per_step else [(0, n_steps)]
+        for k, count in chunks:
+            q, qd, p = (a.copy() for a in state)
+            status = _midpoint_kernel.midpoint_run(r.fpar, r.ipar, r.damping, q, qd, p, Q, dt, count, self.free,
+                                                   NEWTON_TOL, NEWTON_MAX_ITER, self.work)
+            if status >= 0:
+                state = (q, qd, p)
+            else:
+                state = self._midpoint_retries(state, Q, t0 + k * dt, dt, count)
+            iters[k] = max(status, 0)
+            self.iterations += int(iters[k])
+            if per_step:
+                if q_out is not None:
+                    q_out[k] = state[0]
+                if qd_out is not None:
+                    qd_out[k] = state[1]
+        return state
+
+    def _midpoint_retries(self, state, Q, t0, dt, n_steps):
+        """``n_steps`` midpoint steps of dt, each retried as 2**k substeps (k = 1 .. MAX_HALVINGS)."""
+        r = self.robot
+        for k in range(n_steps):
+            for halvings in range(1, MAX_HALVINGS + 1):
+                self.work.acc[:] = 0.0
+                n_sub = 2**halvings
+                q, qd, p = (a.copy() for a in state)
+                if _midpoint_kernel.midpoint_run(r.fpar, r.ipar, r.damping, q, qd, p, Q, dt / n_sub, n_sub, self.free,
+                                                 NEWTON_TOL, NEWTON_MAX_ITER, self.work) >= 0:
+                    state = (q, qd, p)
+                    break
+            else:
+                self._diverged(state, t0 + k * dt, dt, "Newton iteration did not converge, or a singular matrix or a "
+                                                       "non-finite state")
+        return state
+
+    def _diverged(self, state, t0: float, dt: float, cause: str):
+        q, qd, _ = state
+        raise SimulationDiverged(
+            f"t = {t0:.6f} s: step of dt = {dt} s failed ({cause}) even as {2**MAX_HALVINGS} substeps; "
+            f"max |q| = {np.max(np.abs(q)):.3g}, max |qd| = {np.max(np.abs(qd)):.3g}. "
+            "Check the torque input, the initial state and the config's stiffness."
+        )
 
     def _try(self, state, Q, t0, dt, n_sub):
         r, n = self.robot, self.robot.n_dof
@@ -113,10 +179,5 @@ class Stepper:
                 self.iterations += status
                 return new_state
             self.work.acc[:] = 0.0
-        q, qd, _ = state
         cause = "Newton iteration did not converge" if status == -1 else "state became non-finite or singular"
-        raise SimulationDiverged(
-            f"t = {t0:.6f} s: step of dt = {dt} s failed ({cause}) even as {2**MAX_HALVINGS} substeps; "
-            f"max |q| = {np.max(np.abs(q)):.3g}, max |qd| = {np.max(np.abs(qd)):.3g}. "
-            "Check the torque input, the initial state and the config's stiffness."
-        )
+        self._diverged(state, t0, dt, cause)
