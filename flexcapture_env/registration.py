@@ -26,10 +26,16 @@ interpreter (the ``module:`` prefix imports the package first).
   of 10 randomised seeds that fails at 1 ms captures, and the base attitude and the control
   effort differ by up to 18 % and 98 %).
 
+The settings above belong to the id's own config (the ``config_defaults`` kwarg): with
+``config="paper_2link"`` (or any other config) ``FlexCapture-v0`` takes that config's step, control
+period and observation scales unless they are passed explicitly.
+
 ``max_episode_steps`` is the longest mission of the default options: the planned approach to the
 farthest handle of the default randomisation box, plus the capture timeout and the
-stabilisation, over the control period (``capture_env.max_episode_steps_for``); the env also
-truncates by itself at each episode's own time limit. Both ids have a ``vector_entry_point``
+stabilisation, over the control period (``capture_env.max_episode_steps_for``), the longest over
+the shipped configs (``ENV_CONFIGS``: both ids' TimeLimit is paper_2link's 5,773 steps of 2 ms,
+which a ``config=`` kwarg may select; three_link needs 1,258 of 10 ms); the env truncates by
+itself at each episode's own time limit, with the end-of-episode metrics. Both ids have a ``vector_entry_point``
 (``FlexCaptureVectorEnv``).
 """
 from __future__ import annotations
@@ -40,18 +46,25 @@ ENTRY_POINT = "flexcapture_env.envs.capture_env:FlexCaptureEnv"
 VECTOR_ENTRY_POINT = "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
 #: id -> config name
 ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2link"}
-#: id -> registered kwargs besides the config (module docstring)
+#: id -> registered kwargs besides the config (module docstring): the id's settings for its own
+#: config only (``config_defaults``), so a ``config=`` kwarg gets that config's step and scales
 ENV_KWARGS = {
-    "FlexCapture-v0": {"physics_dt_s": 0.005,
-                       "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}},
+    "FlexCapture-v0": {"config_defaults": {"three_link": {
+        "physics_dt_s": 0.005, "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}}},
     "FlexCapturePaper-v0": {},
 }
 
 
-def register_envs() -> None:
-    """Register ``FlexCapture-v0`` and ``FlexCapturePaper-v0`` (idempotent)."""
+def registered_max_episode_steps(env_id: str) -> int:
+    """The id's TimeLimit: the longest episode of the default options over the shipped configs
+    (``ENV_CONFIGS``), each with the id's settings, so ``config=`` any of them is not cut short."""
     from flexcapture_env.envs.capture_env import max_episode_steps_for
 
+    return max(max_episode_steps_for(config=config, **ENV_KWARGS[env_id]) for config in dict.fromkeys(ENV_CONFIGS.values()))
+
+
+def register_envs() -> None:
+    """Register ``FlexCapture-v0`` and ``FlexCapturePaper-v0`` (idempotent)."""
     for env_id, config in ENV_CONFIGS.items():
         if env_id in gymnasium.registry:
             continue
@@ -59,6 +72,6 @@ def register_envs() -> None:
             id=env_id,
             entry_point=ENTRY_POINT,
             vector_entry_point=VECTOR_ENTRY_POINT,
-            max_episode_steps=max_episode_steps_for(config=config, **ENV_KWARGS[env_id]),
+            max_episode_steps=registered_max_episode_steps(env_id),
             kwargs={"config": config, **ENV_KWARGS[env_id]},
         )

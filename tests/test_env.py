@@ -43,9 +43,73 @@ def test_registration_specs():
         assert spec.entry_point == "flexcapture_env.envs.capture_env:FlexCaptureEnv"
         assert spec.vector_entry_point == "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
         assert spec.kwargs == {"config": config, **ENV_KWARGS[env_id]}
-        assert spec.max_episode_steps == max_episode_steps_for(**spec.kwargs)
+        assert spec.max_episode_steps == max(max_episode_steps_for(**{**spec.kwargs, "config": c})
+                                             for c in ENV_CONFIGS.values())
     assert gym.make("FlexCapture-v0").unwrapped.config.simulation.dt_s == 0.005
     register_envs()  # idempotent
+
+
+def _attitude_scale(env) -> float:
+    layout = env.unwrapped.layout
+    return 1.0 / float(layout.inv_scale[layout.slices["base_attitude"]][0])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("config", ["paper_2link", "three_link"])
+def test_config_kwarg_takes_that_configs_step_and_scales(env_id, config):
+    """An id's own settings (FlexCapture-v0: 5 ms step, fitted attitude scales) apply to its own
+    config only: ``config=`` another one runs with that config's step, period and scales."""
+    env = make(env_id, config=config)
+    own = load_config(config)
+    cfg = env.unwrapped.config
+    registered_own = ENV_CONFIGS[env_id] == config
+    overrides = ENV_KWARGS[env_id].get("config_defaults", {}).get(config, {}) if registered_own else {}
+    assert cfg.name == config
+    assert cfg.mission.control_period_s == own.mission.control_period_s
+    assert cfg.simulation.dt_s == overrides.get("physics_dt_s", own.simulation.dt_s)
+    expected_scale = overrides.get("observation_scales", {}).get("base_attitude", 0.05)
+    assert _attitude_scale(env) == pytest.approx(expected_scale, rel=1e-12)
+    episode = max_episode_steps_for(config=config, **ENV_KWARGS[env_id])
+    assert env.spec.max_episode_steps >= episode
+    env.reset(seed=0)
+    for _ in range(3):
+        _, reward, terminated, truncated, _ = env.step(zeros(env))
+        assert np.isfinite(reward) and not terminated and not truncated
+
+
+def test_config_kwarg_runs_a_whole_episode():
+    """FlexCapture-v0 with config="paper_2link" (the issue's failing call) captures and ends by
+    itself, before the registered TimeLimit."""
+    env = make("FlexCapture-v0", config="paper_2link", randomize=False)
+    env.reset(seed=0)
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(zeros(env))
+        steps += 1
+    assert terminated and info["is_success"] and info["failure"] is None
+    assert steps < env.spec.max_episode_steps
+
+
+@pytest.mark.parametrize("config", ["paper_2link", "three_link"])
+def test_explicit_physics_step_wins_over_the_ids_setting(config):
+    env = make("FlexCapture-v0", config=config, physics_dt_s=0.002)
+    assert env.unwrapped.config.simulation.dt_s == 0.002
+    # None: the config's own step, also for the id's own config
+    env = make("FlexCapture-v0", config=config, physics_dt_s=None)
+    assert env.unwrapped.config.simulation.dt_s == load_config(config).simulation.dt_s
+    # the other settings of the id stay
+    if config == "three_link":
+        assert _attitude_scale(env) == pytest.approx(2.0e-3, rel=1e-12)
+
+
+def test_config_defaults_are_checked():
+    with pytest.raises(ValueError, match="cannot be set per config"):
+        make("FlexCapture-v0", config_defaults={"three_link": {"config": "paper_2link"}})
+    with pytest.raises(ValueError, match="must be a dict"):
+        make("FlexCapture-v0", config_defaults={"three_link": 0.005})
+    # a setting for a config the env does not run is not applied
+    env = make("FlexCapturePaper-v0", config_defaults={"three_link": {"physics_dt_s": 0.005}})
+    assert env.unwrapped.config.simulation.dt_s == 0.001
 
 
 @pytest.mark.parametrize("env_id", IDS)

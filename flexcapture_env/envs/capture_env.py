@@ -51,6 +51,8 @@ METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad",
                "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s",
                "duration_s", "impulse_Ns")
 RESET_OPTION_KEYS = tuple(f.name for f in dataclasses.fields(EpisodeParameters))
+#: options that ``config_defaults`` cannot set (they choose the config, or are always given)
+_NOT_CONFIG_DEFAULTS = ("config", "config_defaults", "render_mode")
 
 
 def failure_code(message: str | None) -> str | None:
@@ -90,6 +92,9 @@ class EnvOptions:
     render_mode: str | None = None
     render_deformation_scale: float = 100.0
     render_size: tuple = (640, 480)
+    #: config name -> {option: value}: the options' values for that config where the caller does not
+    #: give them (a registered id's own settings, which must not follow another config)
+    config_defaults: Mapping | None = None
 
     @classmethod
     def valid_names(cls) -> tuple[str, ...]:
@@ -106,8 +111,38 @@ class EnvOptions:
                 hints.append(f"{k!r}" + (f" (did you mean {close[0]!r}?)" if close else ""))
             raise TypeError(f"{owner}: unknown keyword argument(s) {', '.join(hints)}; valid ones: {', '.join(valid)}")
         opts = cls(**kwargs)
+        defaults = opts._defaults_for_config()
+        given = {k: v for k, v in defaults.items() if k not in kwargs}
+        if given:
+            opts = dataclasses.replace(opts, **given)
         opts._validate()
         return opts
+
+    def _defaults_for_config(self) -> Mapping:
+        """``config_defaults`` of this config's name ({} if none), checked."""
+        if not self.config_defaults:
+            return {}
+        if not isinstance(self.config_defaults, Mapping):
+            raise ValueError(f"config_defaults must be a dict of config name -> {{option: value}}, got "
+                             f"{self.config_defaults!r}")
+        settable = tuple(n for n in self.valid_names() if n not in _NOT_CONFIG_DEFAULTS)
+        for name, options in self.config_defaults.items():
+            if not isinstance(options, Mapping):
+                raise ValueError(f"config_defaults[{name!r}] must be a dict of option -> value, got {options!r}")
+            wrong = [k for k in options if k not in settable]
+            if wrong:
+                raise ValueError(f"config_defaults[{name!r}]: {', '.join(map(repr, wrong))} cannot be set per config; "
+                                 f"these can: {', '.join(settable)}")
+        return self.config_defaults.get(self._load_config().name, {})
+
+    def _load_config(self) -> Config:
+        spec = self.config
+        if isinstance(spec, Config):
+            return spec
+        if isinstance(spec, (str, os.PathLike, Mapping)):
+            return load_config(spec)
+        raise ValueError(f"config must be a config name, a path to a YAML file, a dict or a Config, got "
+                         f"{type(spec).__name__}")
 
     def _validate(self) -> None:
         if self.action_mode not in ACTION_MODES:
@@ -150,14 +185,7 @@ class EnvOptions:
 
     def resolve_config(self) -> Config:
         """The config with the control-period and physics-step overrides, checked for the mission."""
-        spec = self.config
-        if isinstance(spec, Config):
-            cfg = spec
-        elif isinstance(spec, (str, os.PathLike, Mapping)):
-            cfg = load_config(spec)
-        else:
-            raise ValueError(f"config must be a config name, a path to a YAML file, a dict or a Config, got "
-                             f"{type(spec).__name__}")
+        cfg = self._load_config()
         if cfg.control is None or cfg.target is None:
             raise ValueError(f"{cfg.source}: the env needs a config with 'control' and 'target' sections")
         if self.control_frequency_hz is not None:
@@ -469,7 +497,7 @@ class FlexCaptureEnv(gym.Env):
 
     (n = 3 joints: 34 entries; n = 2: 29.) The scales are ``observation.SCALES``;
     ``observation_scales`` overrides some of them (``FlexCapture-v0`` is registered with
-    base_attitude 2e-3 rad and base_rate 5e-3 rad/s, its own baseline excursions; see
+    base_attitude 2e-3 rad and base_rate 5e-3 rad/s for three_link, its own baseline excursions; see
     ``flexcapture_env.registration``). ``obs_noise_std`` adds Gaussian noise of that std
     (in these units, so a noise of std x scale in physical units) to every measured entry (not
     the flags, phase, time and baseline torque), from ``np_random``; None (default) means 0.01
@@ -514,9 +542,9 @@ class FlexCaptureEnv(gym.Env):
     * ``config``: shipped config name, YAML path, dict or ``Config`` (default ``"three_link"``);
     * ``control_frequency_hz``, ``physics_dt_s``: override ``mission.control_period_s`` (as
       1 / f) and ``simulation.dt_s`` (None: the config's); the period must be a multiple of
-      the step. ``FlexCapture-v0`` is registered with ``physics_dt_s=0.005`` (two physics steps
-      per control period; ``flexcapture_env.registration`` gives its accuracy against the
-      config's 1 ms), ``FlexCapturePaper-v0`` with the config's 1 ms;
+      the step. ``FlexCapture-v0`` is registered with ``physics_dt_s=0.005`` for ``three_link``
+      (two physics steps per control period; ``flexcapture_env.registration`` gives its
+      accuracy against the config's 1 ms), ``FlexCapturePaper-v0`` with the config's 1 ms;
     * ``action_mode``, ``residual_scale``: above; ``reward_weights``: dict of term -> weight;
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
@@ -525,6 +553,12 @@ class FlexCaptureEnv(gym.Env):
       the base costs of the reward): above;
     * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link
       bending drawn magnified), ``render_size`` ((640, 480) pixels): ``rendering``.
+    * ``config_defaults``: {config name: {option: value}}, values of the options above for that
+      config where they are not passed. The registered ids keep their settings here
+      (``FlexCapture-v0``: ``{"three_link": {"physics_dt_s": 0.005, "observation_scales": ...}}``),
+      so ``gym.make("flexcapture_env:FlexCapture-v0", config="paper_2link")`` runs paper_2link
+      with its own step and scales, and an explicit ``physics_dt_s`` (even None: the config's)
+      wins over them.
 
     An unknown kwarg raises ``TypeError`` naming the valid ones; invalid values ``ValueError``.
     """
