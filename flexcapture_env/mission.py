@@ -21,7 +21,8 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    joint has come to rest (``stabilised_joint_rate_rad_s``), else ``FAILED``.
 
 ``FAILED`` ends the mission on a world failure (force limit, escaped target) or when no grasp
-closes within ``capture_timeout_s`` of the planned arrival. The controllers use the estimated
+closes within ``capture_timeout_s`` of the planned arrival; ``failure`` says why for people,
+``failure_code`` (``MISSION_FAILURE_CODES``) for programs. The controllers use the estimated
 model (the config's model error); the world is the true plant.
 
 Use: ``m = CaptureMission(config)``; ``while not m.finished: m.apply(m.baseline_torque())``;
@@ -40,7 +41,13 @@ from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody
 from flexcapture_env.planning import plan_capture_trajectory
-from flexcapture_env.sim.capture import CaptureWorld
+from flexcapture_env.sim.capture import WORLD_FAILURE_CODES, CaptureWorld
+
+#: failure codes of the mission besides the world's (``WORLD_FAILURE_CODES``): no grasp within
+#: ``capture_timeout_s`` of the planned arrival (or ``run()`` reached the time limit); a joint
+#: still moving after the stabilisation
+TIMEOUT, NOT_STABILISED = "timeout", "not_stabilised"
+MISSION_FAILURE_CODES = (*WORLD_FAILURE_CODES, TIMEOUT, NOT_STABILISED)
 
 
 class Phase(IntEnum):
@@ -75,7 +82,8 @@ class MissionHistory:
 @dataclass
 class MissionResult:
     success: bool
-    failure: str | None
+    failure: str | None  # the message
+    failure_code: str | None  # one of MISSION_FAILURE_CODES
     metrics: dict
     history: dict
     contact_t: np.ndarray
@@ -108,7 +116,8 @@ class CaptureMission:
         q0, qd0 = self.plant.zero_state()
         self.world = CaptureWorld(self.plant, self.target, config.contact, config.capture, dt, q0, qd0)
         self.phase = Phase.OBSERVE
-        self.failure: str | None = None
+        self.failure: str | None = None  # what ended the mission, for people
+        self.failure_code: str | None = None  # the same as one of MISSION_FAILURE_CODES
         self.history = MissionHistory()
         self._plan_and_build(q0)
         self._record(np.zeros(self.plant.n_joints), np.zeros(self.plant.n_joints))
@@ -177,7 +186,7 @@ class CaptureMission:
     def _advance_phase(self) -> None:
         w, s = self.world, self.settings
         if w.record.failure is not None:
-            self.phase, self.failure = Phase.FAILED, w.record.failure
+            self._fail(w.record.failure_code, w.record.failure)
             return
         if self.phase == Phase.APPROACH:
             gap = w.last_contact.gap_m if w.last_contact is not None else np.inf
@@ -187,16 +196,19 @@ class CaptureMission:
             if w.grasped:
                 self._start_stabilise()
             elif w.t > self.plan.duration_s + s.capture_timeout_s:
-                self.phase = Phase.FAILED
-                self.failure = f"no grasp within {s.capture_timeout_s:g} s of the planned arrival"
+                self._fail(TIMEOUT, f"no grasp within {s.capture_timeout_s:g} s of the planned arrival")
         elif self.phase == Phase.STABILISE and w.t >= w.record.capture_time_s + s.stabilise_duration_s - 1e-9:
             rate = float(np.max(np.abs(w.qd[self.plant.joint_slice])))
             if rate <= s.stabilised_joint_rate_rad_s:
                 self.phase = Phase.DONE
             else:
-                self.phase = Phase.FAILED
-                self.failure = (f"not stabilised: a joint still turns at {rate:.3g} rad/s after "
-                                f"{s.stabilise_duration_s:g} s (limit {s.stabilised_joint_rate_rad_s:g} rad/s)")
+                self._fail(NOT_STABILISED, f"not stabilised: a joint still turns at {rate:.3g} rad/s after "
+                                           f"{s.stabilise_duration_s:g} s (limit {s.stabilised_joint_rate_rad_s:g} rad/s)")
+
+    def _fail(self, code: str, message: str) -> None:
+        if code not in MISSION_FAILURE_CODES:
+            raise ValueError(f"unknown failure code {code!r}; one of {MISSION_FAILURE_CODES}")
+        self.phase, self.failure, self.failure_code = Phase.FAILED, message, code
 
     def _start_stabilise(self) -> None:
         payload = self.world.robot.params
@@ -227,7 +239,7 @@ class CaptureMission:
         while not self.finished and self.t < self.time_limit_s - 1e-9:
             self.apply(self.baseline_torque())
         if not self.finished:
-            self.phase, self.failure = Phase.FAILED, "time limit"
+            self._fail(TIMEOUT, "time limit")
         return self.result()
 
     def metrics(self) -> dict:
@@ -258,6 +270,7 @@ class CaptureMission:
         return MissionResult(
             success=self.phase == Phase.DONE,
             failure=self.failure,
+            failure_code=self.failure_code,
             metrics=self.metrics(),
             history=self.history.arrays(),
             contact_t=np.asarray(rec.contact_t),

@@ -11,7 +11,7 @@ from flexcapture_env import FlexibleSpaceRobot, load_config
 from flexcapture_env.config import CaptureConfig, ContactConfig, TargetConfig
 from flexcapture_env.model.contact import evaluate_contact, hunt_crossley_normal_force, restitution
 from flexcapture_env.model.target import TargetBody
-from flexcapture_env.sim.capture import CaptureWorld, ContactTooStiff
+from flexcapture_env.sim.capture import ESCAPED, FORCE_LIMIT, WORLD_FAILURE_CODES, CaptureWorld, ContactTooStiff
 
 NO_GRASP = CaptureConfig(max_relative_speed_m_s=1e-9)
 
@@ -271,3 +271,40 @@ def test_scalar_contact_evaluation_equals_the_vector_form():
         assert a.penetration_rate_m_s == pytest.approx(b.penetration_rate_m_s, rel=1e-12, abs=1e-15)
         assert a.slip_speed_m_s == pytest.approx(b.slip_speed_m_s, rel=1e-12, abs=1e-15)
     assert 50 < active < 150  # both sides of the contact are exercised
+
+
+# ------------------------------------------------------------------ failures the world records
+def test_force_over_the_limit_is_recorded_with_its_code():
+    """A contact force over ``capture.max_contact_force_N`` ends the run: code and message together."""
+    world, _ = world_for_impact("three_link", anchored=True, speed=0.04)
+    limit = 0.5
+    world.capture_cfg = dataclasses.replace(world.capture_cfg, max_contact_force_N=limit)
+    for _ in range(100):
+        world.step(np.zeros(world.robot.n_joints), 1)
+        if world.done:
+            break
+    rec = world.record
+    assert world.done and rec.failure_code == FORCE_LIMIT == "force_limit"
+    assert rec.failure.startswith("contact force") and f"above the limit {limit:g} N" in rec.failure
+    assert rec.peak_contact_force_N > limit
+
+
+def test_target_beyond_the_reach_is_recorded_as_escaped():
+    """A target drifting away past the reach + ``escape_margin_m`` ends the run as escaped."""
+    world, n = world_for_impact("paper_2link", anchored=False, speed=-2.0)  # moving away at 2 m/s
+    margin = world.capture_cfg.escape_margin_m
+    steps = int(np.ceil((margin + 0.05) / 2.0 / world.dt))  # 2 m/s: beyond the margin within these steps
+    for _ in range(steps):
+        world.step(np.zeros(world.robot.n_joints), 1)
+        if world.done:
+            break
+    rec = world.record
+    assert world.done and rec.failure_code == ESCAPED == "escaped"
+    assert rec.failure.startswith("target escaped") and rec.peak_contact_force_N == 0.0
+
+
+def test_unknown_failure_code_is_refused():
+    world, _ = world_for_impact("three_link", anchored=True, speed=0.04)
+    with pytest.raises(ValueError, match="unknown failure code"):
+        world.record.fail("broke", "something")
+    assert WORLD_FAILURE_CODES == ("force_limit", "escaped") and world.record.failure_code is None

@@ -13,7 +13,7 @@ import pytest
 from flexcapture_env import FlexibleSpaceRobot, SimulationDiverged, load_config
 from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.envs import FAILURE_CODES, FlexCaptureEnv, FlexCaptureVectorEnv
-from flexcapture_env.envs.capture_env import failure_code, max_episode_steps_for, rigid_hand_start
+from flexcapture_env.envs.capture_env import max_episode_steps_for, rigid_hand_start
 from flexcapture_env.envs.observation import ObservationLayout
 from flexcapture_env.envs.rewards import COL, DEFAULT_WEIGHTS, INPUTS, TERMS, RewardFunction
 from flexcapture_env.mission import CaptureMission, Phase
@@ -346,13 +346,9 @@ def test_observation_scales_set_the_entries_and_the_base_costs():
 
 # ------------------------------------------------------------------------------ episode ends
 def test_failure_codes():
-    assert failure_code(None) is None
-    assert failure_code("contact force 250.0 N above the limit 200 N at t = 4.5 s") == "force_limit"
-    assert failure_code("target escaped: handle 3.4 m from joint 1") == "escaped"
-    assert failure_code("no grasp within 3 s of the planned arrival") == "timeout"
-    assert failure_code("not stabilised: a joint still turns at 0.1 rad/s") == "not_stabilised"
-    assert failure_code("SimulationDiverged: t = 1 s") == "diverged"
-    assert set(FAILURE_CODES) >= {"force_limit", "escaped", "timeout", "not_stabilised", "diverged"}
+    """The env's codes: the mission's (each from the mission itself, tests/test_mission.py and
+    tests/test_contact.py), then its own."""
+    assert FAILURE_CODES == ("force_limit", "escaped", "timeout", "not_stabilised", "diverged", "time_limit")
 
 
 def test_force_limit_failure_terminates_with_metrics():
@@ -394,6 +390,30 @@ def test_time_limit_truncates():
         _, _, term, trunc, _ = env.step(zeros(env))
     assert trunc and not term
     assert set(METRIC_KEYS) <= set(env.unwrapped.episode_metrics())
+
+
+def test_time_limit_of_the_mission_truncates_with_its_code(monkeypatch):
+    env = make(randomize=False)
+    env.reset(seed=0)
+    monkeypatch.setattr(env.unwrapped.task, "time_limit_s", 0.02)  # two control periods of 10 ms
+    _, _, term, trunc, info = env.step(zeros(env))
+    assert not (term or trunc) and info["failure"] is None
+    _, _, term, trunc, info = env.step(zeros(env))
+    assert trunc and not term and info["failure"] == "time_limit"
+    assert info["failure_detail"] == "time limit 0.020 s reached" and info["is_success"] is False
+
+
+def test_mission_failure_code_reaches_info():
+    """The env passes the mission's code on as it is: a grasp that cannot close ends in timeout."""
+    cfg = load_config("three_link", overrides={"capture": {"max_relative_speed_m_s": 1e-9},
+                                               "mission": {"capture_timeout_s": 0.2}})
+    env = make(config=cfg, randomize=False)
+    env.reset(seed=0)
+    term = trunc = False
+    while not (term or trunc):
+        _, _, term, trunc, info = env.step(zeros(env))
+    assert term and not trunc and info["failure"] == "timeout" == env.unwrapped.mission.failure_code
+    assert info["failure_detail"].startswith("no grasp within 0.2 s")
 
 
 # ------------------------------------------------------------------------------ bad input

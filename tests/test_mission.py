@@ -8,7 +8,7 @@ import pytest
 
 from agents.cli import main
 from flexcapture_env import load_config
-from flexcapture_env.mission import CaptureMission, Phase
+from flexcapture_env.mission import MISSION_FAILURE_CODES, NOT_STABILISED, TIMEOUT, CaptureMission, Phase
 
 CONFIGS = ("three_link", "paper_2link")
 
@@ -32,6 +32,7 @@ def missions(request):
 def test_baseline_mission_goes_through_every_phase(missions):
     name, (mission, result, _), _ = missions
     assert result.success, result.failure
+    assert result.failure is None and result.failure_code is None
     phases = set(result.history["phase"])
     assert {Phase.APPROACH, Phase.CAPTURE, Phase.STABILISE, Phase.DONE} <= phases
     m = result.metrics
@@ -89,3 +90,35 @@ def test_cli_errors_are_one_line(capsys):
     assert main(["baseline", "--config", "no_such_config"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no_such_config" in err[0]
+
+
+# ------------------------------------------------------------------ failures the mission reports
+#: the env's 5 ms physics step: these tests check how a mission ends, not the physics
+FAST_STEP = {"simulation": {"dt_s": 0.005}}
+
+
+def test_no_grasp_within_the_capture_timeout_fails_with_timeout():
+    """A grasp that cannot close (relative-speed condition 1e-9 m/s) ends in TIMEOUT, with its message."""
+    cfg = load_config("three_link", overrides={**FAST_STEP, "capture": {"max_relative_speed_m_s": 1e-9},
+                                               "mission": {"capture_timeout_s": 0.2}})
+    result = CaptureMission(cfg).run()
+    assert not result.success and result.failure_code == TIMEOUT == "timeout"
+    assert result.failure == "no grasp within 0.2 s of the planned arrival"
+    assert result.metrics["peak_impact_force_N"] > 0 and np.isnan(result.metrics["capture_time_s"])
+
+
+def test_joints_still_moving_after_stabilisation_fail_with_not_stabilised():
+    cfg = load_config("three_link", overrides={**FAST_STEP, "mission": {"stabilised_joint_rate_rad_s": 1e-12,
+                                                                        "stabilise_duration_s": 0.1}})
+    result = CaptureMission(cfg).run()
+    assert not result.success and result.failure_code == NOT_STABILISED == "not_stabilised"
+    assert result.failure.startswith("not stabilised: a joint still turns at") and "after 0.1 s" in result.failure
+    assert np.isfinite(result.metrics["capture_time_s"])
+
+
+def test_run_to_the_time_limit_fails_with_timeout(monkeypatch):
+    mission = CaptureMission(load_config("three_link", overrides=FAST_STEP))
+    monkeypatch.setattr(CaptureMission, "time_limit_s", property(lambda self: 0.05))
+    result = mission.run()
+    assert result.failure_code == TIMEOUT and result.failure == "time limit" and mission.phase == Phase.FAILED
+    assert MISSION_FAILURE_CODES == ("force_limit", "escaped", "timeout", "not_stabilised")

@@ -33,12 +33,15 @@ from flexcapture_env.envs.randomization import (
     RandomizationRanges,
 )
 from flexcapture_env.envs.rewards import COL, INPUTS, RewardFunction
-from flexcapture_env.mission import CaptureMission, Phase
+from flexcapture_env.mission import MISSION_FAILURE_CODES, CaptureMission, Phase
 from flexcapture_env.sim.capture import ContactTooStiff
 from flexcapture_env.sim.stepper import SimulationDiverged
 
-#: short failure codes in ``info["failure"]`` (``time_limit``: truncated at the mission's time limit)
-FAILURE_CODES = ("force_limit", "escaped", "timeout", "not_stabilised", "diverged", "time_limit")
+#: failure codes of the env besides the mission's: the physics or a controller broke down; truncated
+#: at the mission's time limit
+DIVERGED, TIME_LIMIT = "diverged", "time_limit"
+#: short failure codes in ``info["failure"]``: the mission's (``MISSION_FAILURE_CODES``), then the env's
+FAILURE_CODES = (*MISSION_FAILURE_CODES, DIVERGED, TIME_LIMIT)
 #: exceptions of the physics / controllers that end an episode with failure "diverged"
 DIVERGENCE_ERRORS = (SimulationDiverged, ContactTooStiff, SingularConfigurationError, np.linalg.LinAlgError,
                      FloatingPointError)
@@ -53,22 +56,6 @@ METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad",
 RESET_OPTION_KEYS = tuple(f.name for f in dataclasses.fields(EpisodeParameters))
 #: options that ``config_defaults`` cannot set (they choose the config, or are always given)
 _NOT_CONFIG_DEFAULTS = ("config", "config_defaults", "render_mode")
-
-
-def failure_code(message: str | None) -> str | None:
-    """The short code of a mission failure message (None for None)."""
-    if message is None:
-        return None
-    text = message.lower()
-    if text.startswith("contact force"):
-        return "force_limit"
-    if text.startswith("target escaped"):
-        return "escaped"
-    if text.startswith("no grasp") or text == "time limit":
-        return "timeout"
-    if text.startswith("not stabilised"):
-        return "not_stabilised"
-    return "diverged"
 
 
 # ------------------------------------------------------------------------------ options
@@ -326,11 +313,11 @@ class CaptureTask:
                 raise
             self._diverged(err)
         if self.failure is None and m.finished:
-            self.failure = failure_code(m.failure)
+            self.failure = m.failure_code
             self.failure_detail = m.failure
         if not self.ended and not m.finished and m.t >= self.time_limit_s - 1e-9:
             self.truncated = True
-            self.failure, self.failure_detail = "time_limit", f"time limit {self.time_limit_s:.3f} s reached"
+            self.failure, self.failure_detail = TIME_LIMIT, f"time limit {self.time_limit_s:.3f} s reached"
         self.ended = self.failure is not None or m.finished
         if not self.ended:
             try:
@@ -344,7 +331,7 @@ class CaptureTask:
         self._reward_inputs(action, reward_row)
 
     def _diverged(self, err: Exception) -> None:
-        self.failure = "diverged"
+        self.failure = DIVERGED
         self.failure_detail = f"{type(err).__name__}: {err}"
 
     def _reward_inputs(self, action, row: np.ndarray) -> None:
@@ -371,7 +358,7 @@ class CaptureTask:
             self.n_contact_records = n
         else:
             row[COL["step_force_N"]] = 0.0
-        row[COL["strain_energy_J"]] = m.history.strain_energy[-1] if self.failure != "diverged" else \
+        row[COL["strain_energy_J"]] = m.history.strain_energy[-1] if self.failure != DIVERGED else \
             _safe_strain(w)
         a = np.minimum(np.maximum(action, -1.0), 1.0) if self.options.action_mode == "residual" \
             else self.tau_applied / self.limit
@@ -382,7 +369,7 @@ class CaptureTask:
         row[COL["captured"]] = float(grasped and not self.was_grasped)
         self.was_grasped = grasped
         row[COL["succeeded"]] = float(m.phase == Phase.DONE)
-        row[COL["failed"]] = float(self.failure is not None and self.failure != "time_limit")
+        row[COL["failed"]] = float(self.failure is not None and self.failure != TIME_LIMIT)
 
     # ---------------------------------------------------------------- observation
     def raw_observation(self, out: np.ndarray) -> np.ndarray:

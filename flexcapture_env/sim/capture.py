@@ -50,6 +50,12 @@ class ContactTooStiff(RuntimeError):
     """The contact stiffness cannot be resolved by the contact substep."""
 
 
+#: failure codes of the world: the contact force exceeded ``capture.max_contact_force_N``; the
+#: target drifted beyond the arm's reach plus ``capture.escape_margin_m``
+FORCE_LIMIT, ESCAPED = "force_limit", "escaped"
+WORLD_FAILURE_CODES = (FORCE_LIMIT, ESCAPED)
+
+
 @dataclass
 class CaptureRecord:
     """What a run records about contact and capture."""
@@ -59,7 +65,14 @@ class CaptureRecord:
     peak_contact_force_N: float = 0.0
     impulse_Ns: float = 0.0  # integral of |F| dt
     capture_time_s: float = float("nan")
-    failure: str | None = None
+    failure: str | None = None  # what ended the run, for people
+    failure_code: str | None = None  # the same as a short code (FORCE_LIMIT, ESCAPED)
+
+    def fail(self, code: str, message: str) -> None:
+        """Record the failure ``code`` (one of ``WORLD_FAILURE_CODES``) with its ``message``."""
+        if code not in WORLD_FAILURE_CODES:
+            raise ValueError(f"unknown failure code {code!r}; one of {WORLD_FAILURE_CODES}")
+        self.failure_code, self.failure = code, message
 
 
 class CaptureWorld:
@@ -252,8 +265,8 @@ class CaptureWorld:
         over = np.flatnonzero(magnitudes > self.capture_cfg.max_contact_force_N)
         if len(over):
             k = int(over[0])
-            self.record.failure = (f"contact force {magnitudes[k]:.1f} N above the limit "
-                                   f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + (j0 + k) * h:.4f} s")
+            self.record.fail(FORCE_LIMIT, f"contact force {magnitudes[k]:.1f} N above the limit "
+                                          f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + (j0 + k) * h:.4f} s")
 
     def _contact_step_compiled(self, Q: np.ndarray) -> None:
         """``_contact_substeps_python`` in one compiled call per hand-over (``_contact_kernel``)."""
@@ -384,5 +397,5 @@ class CaptureWorld:
         handle = self.target.handle_point()
         distance = math.hypot(handle[0] - (q[0] + (c * mx - s * my)), handle[1] - (q[1] + (s * mx + c * my)))
         if distance > self.reach_m + self.capture_cfg.escape_margin_m:
-            self.record.failure = (f"target escaped: handle {distance:.3f} m from joint 1, beyond the reach "
-                                   f"{self.reach_m:.3f} m + {self.capture_cfg.escape_margin_m:g} m at t = {self.t:.3f} s")
+            self.record.fail(ESCAPED, f"target escaped: handle {distance:.3f} m from joint 1, beyond the reach "
+                                      f"{self.reach_m:.3f} m + {self.capture_cfg.escape_margin_m:g} m at t = {self.t:.3f} s")
