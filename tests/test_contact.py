@@ -291,7 +291,7 @@ def test_force_over_the_limit_is_recorded_with_its_code():
 
 def test_target_beyond_the_reach_is_recorded_as_escaped():
     """A target drifting away past the reach + ``escape_margin_m`` ends the run as escaped."""
-    world, n = world_for_impact("paper_2link", anchored=False, speed=-2.0)  # moving away at 2 m/s
+    world, _ = world_for_impact("paper_2link", anchored=False, speed=-2.0)  # moving away at 2 m/s
     margin = world.capture_cfg.escape_margin_m
     steps = int(np.ceil((margin + 0.05) / 2.0 / world.dt))  # 2 m/s: beyond the margin within these steps
     for _ in range(steps):

@@ -3,7 +3,6 @@ vector env, rendering. Short episodes where possible; the full-episode tests run
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import warnings
 
 import gymnasium as gym
@@ -105,7 +104,7 @@ def test_explicit_physics_step_wins_over_the_ids_setting(config):
 def test_config_defaults_are_checked():
     with pytest.raises(ValueError, match="cannot be set per config"):
         make("FlexCapture-v0", config_defaults={"three_link": {"config": "paper_2link"}})
-    with pytest.raises(ValueError, match="must be a dict"):
+    with pytest.raises(TypeError, match="must be a dict"):
         make("FlexCapture-v0", config_defaults={"three_link": 0.005})
     # a setting for a config the env does not run is not applied
     env = make("FlexCapturePaper-v0", config_defaults={"three_link": {"physics_dt_s": 0.005}})
@@ -567,8 +566,8 @@ def test_human_mode_headless_does_not_crash():
     env.close()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy")
 def test_record_video(tmp_path):
+    """RecordVideo (moviepy: the dev and video extras) writes the rgb_array frames as an MP4."""
     env = gym.wrappers.RecordVideo(make(render_mode="rgb_array", randomize=False, max_episode_steps=20),
                                    str(tmp_path / "videos"), episode_trigger=lambda k: True, disable_logger=True)
     env.reset(seed=0)

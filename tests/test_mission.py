@@ -8,7 +8,13 @@ import pytest
 
 from agents.cli import main
 from flexcapture_env import load_config
-from flexcapture_env.mission import MISSION_FAILURE_CODES, NOT_STABILISED, TIMEOUT, CaptureMission, Phase
+from flexcapture_env.mission import (
+    MISSION_FAILURE_CODES,
+    NOT_STABILISED,
+    TIMEOUT,
+    CaptureMission,
+    Phase,
+)
 
 CONFIGS = ("three_link", "paper_2link")
 

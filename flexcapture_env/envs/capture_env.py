@@ -110,12 +110,12 @@ class EnvOptions:
         if not self.config_defaults:
             return {}
         if not isinstance(self.config_defaults, Mapping):
-            raise ValueError(f"config_defaults must be a dict of config name -> {{option: value}}, got "
+            raise TypeError(f"config_defaults must be a dict of config name -> {{option: value}}, got "
                              f"{self.config_defaults!r}")
         settable = tuple(n for n in self.valid_names() if n not in _NOT_CONFIG_DEFAULTS)
         for name, options in self.config_defaults.items():
             if not isinstance(options, Mapping):
-                raise ValueError(f"config_defaults[{name!r}] must be a dict of option -> value, got {options!r}")
+                raise TypeError(f"config_defaults[{name!r}] must be a dict of option -> value, got {options!r}")
             wrong = [k for k in options if k not in settable]
             if wrong:
                 raise ValueError(f"config_defaults[{name!r}]: {', '.join(map(repr, wrong))} cannot be set per config; "
