@@ -5,6 +5,7 @@ import argparse
 import sys
 
 from agents import baseline_cmd, compare, evaluate, simulate_cmd, train
+from flexcapture_env import compile as kernels
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,11 +16,17 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_parser(sub)
     evaluate.add_parser(sub)
     compare.add_parser(sub)
+    p = sub.add_parser("compile", help="compile and cache the numba kernels now (the first run does it otherwise)",
+                       description=kernels.__doc__.split("\n")[0])
+    p.add_argument("--check", action="store_true", help="only list the kernels not compiled yet (exit 1 if any)")
+    p.set_defaults(func=lambda a: kernels.main(["--check"] if a.check else []), compiles_itself=True)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if not getattr(args, "compiles_itself", False):
+        kernels.ensure_compiled(prefix=f"flexcapture {args.command}")  # the cold first run says what it does
     try:
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:  # ConfigError is a ValueError

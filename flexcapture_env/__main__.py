@@ -1,0 +1,60 @@
+"""``python -m flexcapture_env``: what is installed and where to start.
+
+Prints the version, the registered Gymnasium ids (config, control period, physics step, the
+registered TimeLimit), whether the numba kernels are compiled, and the commands of the main jobs.
+Builds no env and compiles nothing, so it answers at once.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import gymnasium as gym
+
+import flexcapture_env
+from flexcapture_env import compile as kernels
+from flexcapture_env.config import load_config
+from flexcapture_env.registration import ENV_CONFIGS, ENV_KWARGS
+
+TAGLINE = "a free-floating space robot with flexible links capturing a target"
+COMMANDS = (
+    ("flexcapture baseline", "the main job: the capture mission of the default config, plots and CSV"),
+    ("flexcapture baseline --config paper_2link", "the paper's Table 1 robot"),
+    ("flexcapture train / evaluate / compare", "residual RL on the baseline (Stable-Baselines3); --help on each"),
+    ("python -m flexcapture_env.compile", "compile the numba kernels now (the first run does it otherwise)"),
+)
+
+
+def env_rows() -> list[tuple[str, str, float, float, int]]:
+    """(id, config, control period [s], physics step [s], max_episode_steps) of each registered id."""
+    rows = []
+    for env_id, config in ENV_CONFIGS.items():
+        cfg = load_config(config)
+        own = ENV_KWARGS[env_id].get("config_defaults", {}).get(config, {})
+        dt = own.get("physics_dt_s", cfg.simulation.dt_s)
+        rows.append((env_id, config, cfg.mission.control_period_s, dt, gym.spec(env_id).max_episode_steps))
+    return rows
+
+
+def summary() -> str:
+    lines = [f"flexcapture_env {flexcapture_env.__version__}: {TAGLINE}", "",
+             'Gymnasium ids (gym.make("flexcapture_env:<id>"), every option a kwarg):']
+    for env_id, config, period, dt, steps in env_rows():
+        lines.append(f"  {env_id:<20} config {config:<12} control period {period * 1e3:g} ms, physics step "
+                     f"{dt * 1e3:g} ms, max_episode_steps {steps}")
+    cold = kernels.cold_kernels()
+    lines += ["", "numba kernels: " + (f"{len(cold)} not compiled yet (about a minute on first use)" if cold
+                                       else "compiled and cached"), "", "Commands:"]
+    width = max(len(c) for c, _ in COMMANDS)
+    lines += [f"  {command:<{width}}  {what}" for command, what in COMMANDS]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    argparse.ArgumentParser(prog="python -m flexcapture_env", description=__doc__.split("\n")[0]).parse_args(argv)
+    print(summary())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,121 @@
+"""The numba warm-up (``flexcapture_env.compile``), the first-run notice and ``python -m flexcapture_env``."""
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+import flexcapture_env
+from agents.cli import main as cli_main
+from flexcapture_env import __main__ as package_main
+from flexcapture_env import compile as kernels
+
+PACKAGE = Path(flexcapture_env.__file__).parent
+ROOT = PACKAGE.parent
+
+
+def run_python(*args: str, cache_dir: Path | None = None) -> subprocess.CompletedProcess:
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = str(cache_dir)
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env, cwd=ROOT, timeout=600,
+                          check=False)
+
+
+def test_kernel_modules_list_every_cached_kernel():
+    """KERNEL_MODULES names every module with an @njit(cache=True) kernel, and kernels() finds each one."""
+    decorated = {}
+    for path in PACKAGE.rglob("*.py"):
+        n = len(re.findall(r"^@njit\(cache=True\)", path.read_text(), flags=re.MULTILINE))
+        if n:
+            decorated[".".join(path.relative_to(ROOT).with_suffix("").parts)] = n
+    assert set(decorated) == set(kernels.KERNEL_MODULES)
+    found = kernels.kernels()
+    for module, n in decorated.items():
+        assert sum(name.rsplit(".", 1)[0] == module for name in found) == n, module
+    assert set(kernels.NOT_IN_WARM_UP) <= set(found)
+
+
+def test_an_empty_cache_is_detected_without_compiling(tmp_path):
+    """With an empty NUMBA_CACHE_DIR every kernel of the warm-up is reported cold, and checking
+    compiles nothing (the cache stays empty)."""
+    proc = run_python("-m", "flexcapture_env.compile", "--check", cache_dir=tmp_path)
+    n_warm_up = len(kernels.kernels()) - len(kernels.NOT_IN_WARM_UP)
+    assert proc.returncode == 1, proc.stderr
+    assert f"{n_warm_up} of {len(kernels.kernels())} kernels not compiled yet" in proc.stdout
+    assert not any(tmp_path.rglob("*.nbi"))
+
+
+@pytest.mark.slow
+def test_warm_up_compiles_what_the_main_jobs_use(tmp_path):
+    """From an empty cache, in a fresh interpreter: warm_up() compiles every kernel but
+    NOT_IN_WARM_UP, the baseline mission of paper_2link at its own 1 ms step and a
+    FlexCapturePaper-v0 episode compile nothing more, and the next interpreter finds it all cached."""
+    script = """
+import gymnasium as gym, numpy as np
+from flexcapture_env import compile as k, load_config
+from flexcapture_env.mission import CaptureMission
+print("cold_before", len(k.cold_kernels()))
+k.warm_up()
+sigs = {n: len(d.signatures) for n, d in k.kernels().items()}
+print("unsigned", sorted(n for n, s in sigs.items() if s == 0))
+print("cold", k.cold_kernels())
+assert CaptureMission(load_config("paper_2link")).run().success
+env = gym.make("flexcapture_env:FlexCapturePaper-v0")
+env.reset(seed=3)
+for _ in range(200):
+    env.step(env.action_space.sample() * 0.1)
+print("new", sorted(n for n, d in k.kernels().items() if len(d.signatures) != sigs[n]))
+"""
+    proc = run_python("-c", script, cache_dir=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
+    assert int(lines["cold_before"]) == len(kernels.kernels()) - len(kernels.NOT_IN_WARM_UP)
+    assert lines["unsigned"] == str(sorted(kernels.NOT_IN_WARM_UP))
+    assert lines["cold"] == "[]" and lines["new"] == "[]"
+    proc = run_python("-m", "flexcapture_env.compile", "--check", cache_dir=tmp_path)
+    assert proc.returncode == 0 and "every kernel is compiled and cached" in proc.stdout
+
+
+def _cli_with(monkeypatch, cold: list[str]) -> list[str]:
+    calls = []
+    monkeypatch.setattr(kernels, "cold_kernels", lambda: cold)
+    monkeypatch.setattr(kernels, "warm_up", lambda report=None: calls.append(report) or 61.0)
+    assert cli_main(["baseline", "--config", "no_such_config"]) == 2  # fails after the compile step
+    return calls
+
+
+def test_cli_announces_compiling_only_with_a_cold_cache(monkeypatch, capsys):
+    calls = _cli_with(monkeypatch, ["flexcapture_env.model._kernel.mass_matrix"])
+    err = capsys.readouterr().err.splitlines()
+    assert len(calls) == 1
+    assert err[0] == f"flexcapture baseline: {kernels.NOTICE} ..."
+    assert err[1] == "flexcapture baseline: compiled in 61 s" and "no_such_config" in err[2]
+    assert _cli_with(monkeypatch, []) == []
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "no_such_config" in err[0]
+
+
+def test_python_m_flexcapture_env_lists_the_ids_and_commands():
+    proc = run_python("-m", "flexcapture_env")
+    assert proc.returncode == 0, proc.stderr
+    out = proc.stdout
+    assert out.startswith(f"flexcapture_env {flexcapture_env.__version__}:")
+    for env_id, config, period_ms, dt_ms in (("FlexCapture-v0", "three_link", 10, 5),
+                                             ("FlexCapturePaper-v0", "paper_2link", 2, 1)):
+        steps = gym.spec(env_id).max_episode_steps
+        assert re.search(rf"^  {env_id} +config {config} +control period {period_ms} ms, physics step {dt_ms} ms, "
+                         rf"max_episode_steps {steps}$", out, flags=re.MULTILINE), out
+    assert "flexcapture baseline " in out and "python -m flexcapture_env.compile" in out
+    assert re.search(r"^numba kernels: (compiled and cached|\d+ not compiled yet)", out, flags=re.MULTILINE)
+
+
+def test_package_main_reports_cold_kernels(monkeypatch, capsys):
+    monkeypatch.setattr(kernels, "cold_kernels", lambda: ["a", "b"])
+    assert package_main.main([]) == 0
+    assert "numba kernels: 2 not compiled yet" in capsys.readouterr().out
