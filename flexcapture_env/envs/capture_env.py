@@ -111,7 +111,7 @@ class EnvOptions:
             return {}
         if not isinstance(self.config_defaults, Mapping):
             raise TypeError(f"config_defaults must be a dict of config name -> {{option: value}}, got "
-                             f"{self.config_defaults!r}")
+                            f"{self.config_defaults!r}")
         settable = tuple(n for n in self.valid_names() if n not in _NOT_CONFIG_DEFAULTS)
         for name, options in self.config_defaults.items():
             if not isinstance(options, Mapping):
