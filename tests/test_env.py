@@ -89,6 +89,23 @@ def test_config_kwarg_runs_a_whole_episode():
     assert steps < env.spec.max_episode_steps
 
 
+@pytest.mark.parametrize(("env_id", "other_id"), [("FlexCapture-v0", "FlexCapturePaper-v0"),
+                                                  ("FlexCapturePaper-v0", "FlexCapture-v0")])
+def test_config_kwarg_gives_the_other_ids_env(env_id, other_id):
+    """config= the other id's config gives that id's env: the same observations and rewards, bit
+    for bit, except for the other id's own settings (FlexCapture-v0's step and scales)."""
+    config = ENV_CONFIGS[other_id]
+    own = ENV_KWARGS[other_id].get("config_defaults", {}).get(config, {})
+    env, other = make(env_id, config=config, **own), make(other_id)
+    actions = np.random.default_rng(2).uniform(-1, 1, (20, *env.action_space.shape)).astype(np.float32)
+    for e in (env, other):
+        e.reset(seed=7)
+    for a in actions:
+        obs, r, *_ = env.step(a)
+        obs_other, r_other, *_ = other.step(a)
+        assert obs.tobytes() == obs_other.tobytes() and r == r_other
+
+
 @pytest.mark.parametrize("config", ["paper_2link", "three_link"])
 def test_explicit_physics_step_wins_over_the_ids_setting(config):
     env = make("FlexCapture-v0", config=config, physics_dt_s=0.002)
