@@ -38,6 +38,8 @@ from flexcapture_env.control import (
 )
 
 CONFIGS = ("three_link", "paper_2link")
+#: CONFIGS with the three_link case marked slow (its flexible runs take 10-17 s)
+CONFIGS_SLOW_THREE_LINK = (pytest.param("three_link", marks=pytest.mark.slow), "paper_2link")
 DT_S = 1e-3
 #: Initial joint error of the tracking tests [rad].
 INITIAL_ERROR_RAD = 0.05
@@ -311,7 +313,7 @@ def test_rigid_equivalent_computed_torque_follows_eq13(name: str) -> None:
     assert not controller.saturated
 
 
-@pytest.mark.parametrize("name", CONFIGS)
+@pytest.mark.parametrize("name", CONFIGS_SLOW_THREE_LINK)
 def test_rigid_equivalent_computed_torque_needs_no_armature(name: str) -> None:
     """Without joint armature the joint inertia seen at high frequency is ~1e-4..1e-3 kg m^2 and
     neither the paper's law nor a joint PD survives a 1 ms hold; the rigid-equivalent law has no
@@ -336,7 +338,7 @@ def test_rigid_equivalent_computed_torque_needs_no_armature(name: str) -> None:
     assert deviation < tolerance
 
 
-@pytest.mark.parametrize("name", CONFIGS)
+@pytest.mark.parametrize("name", CONFIGS_SLOW_THREE_LINK)
 def test_joint_computed_torque_follows_eq13_to_first_order_in_dt(name: str) -> None:
     """The paper's law (theta tracked, base and links eliminated) on the flexible robot, exact
     model, from a nonzero initial error: its torque carries the link elastic forces, which vary

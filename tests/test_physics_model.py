@@ -22,6 +22,7 @@ Runtime: the "reference" integrator (solve_ivp DOP853 at rtol 1e-11) advances th
 finite-element model at ~9 s of wall time per simulated second for three_link and ~35 s/s for
 paper_2link (its 0.2 m steel links carry ~10 kHz axial modes), so the reference runs are kept
 short (durations below) and the one 5 s three_link reference run is shared by sections d and e.
+The reference runs and the 20 s energy runs are marked ``slow`` (``pytest -m "not slow"`` skips them).
 """
 from __future__ import annotations
 
@@ -610,6 +611,7 @@ def test_momentum_conserved_default_integrator(name):
     _assert_momentum_conserved(robot, res, 1e-6)
 
 
+@pytest.mark.slow
 def test_momentum_conserved_reference_three_link(three_link_manoeuvre):
     """Reference path (DOP853, rtol 1e-11), 5 s: drift within 1e-9 of scale (the acceptance)."""
     robot, _, slow = three_link_manoeuvre
@@ -617,6 +619,7 @@ def test_momentum_conserved_reference_three_link(three_link_manoeuvre):
     _assert_momentum_conserved(robot, slow, 1e-9)
 
 
+@pytest.mark.slow
 def test_momentum_conserved_reference_paper_2link():
     """Reference path on the stiff paper_2link, kept to 0.2 s for wall time: drift within 1e-9."""
     robot = robot_for("paper_2link")
@@ -637,6 +640,7 @@ def _energy_run(name, t_final, method):
     return robot, res, E
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CONFIGS)
 def test_energy_conserved_default_integrator(name):
     """No torque, no damping, 20 s from a 3e-3 L tip deflection of every link: T + V constant.
@@ -652,6 +656,7 @@ def test_energy_conserved_default_integrator(name):
     assert np.abs(E - E[0]).max() <= 1e-4 * E[0], np.abs(E - E[0]).max() / E[0]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", CONFIGS)
 def test_energy_conserved_reference(name):
     """Reference path, same start, short (wall time): T + V within 1e-8 of the initial energy."""
@@ -662,6 +667,7 @@ def test_energy_conserved_reference(name):
 # ============================================================================================
 # e. Fast vs reference
 # ============================================================================================
+@pytest.mark.slow
 def test_fast_matches_reference_end_effector(three_link_manoeuvre):
     """three_link, 5 s smooth manoeuvre: AVF end effector within 1 mm of the reference's.
 
