@@ -32,8 +32,12 @@ KERNEL_MODULES = (
     "flexcapture_env.model._kernel",
     "flexcapture_env.model._momentum_kernel",
     "flexcapture_env.planning._ik_kernel",
+    "flexcapture_env.planning._reference_kernel",
     "flexcapture_env.sim._contact_kernel",
+    "flexcapture_env.sim._world_kernel",
     "flexcapture_env.control._kernel",
+    "flexcapture_env.control._laws_kernel",
+    "flexcapture_env.envs._core_kernel",
     "flexcapture_env.envs.rewards",
 )
 #: the notice printed before compiling (a 2-core machine: ~1 min idle, 7 min shared by several jobs)
@@ -119,7 +123,7 @@ def _stage_simulate() -> None:
 #: (what it compiles, the stage)
 STAGES: tuple[tuple[str, Callable[[], None]], ...] = (
     ("model, planner, controllers, contact: a capture mission", _stage_mission),
-    ("env: FlexCapture-v0 and the vector env", _stage_env),
+    ("env: FlexCapture-v0 (the batched compiled core) and the vector env", _stage_env),
     ("simulate(): a free-floating manoeuvre", _stage_simulate),
 )
 
