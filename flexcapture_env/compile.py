@@ -101,10 +101,13 @@ def _stage_env() -> None:
     for _ in range(3):
         env.step(np.zeros(env.action_space.shape, dtype=np.float32))
     env.close()
-    venv = FlexCaptureVectorEnv(num_envs=2)
-    venv.reset(seed=0)
-    venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
-    venv.close()
+    from flexcapture_env.envs._core_kernel import PARALLEL_MIN_ROBOTS
+
+    for n in (2, PARALLEL_MIN_ROBOTS):  # the serial and the parallel core step
+        venv = FlexCaptureVectorEnv(num_envs=n)
+        venv.reset(seed=0)
+        venv.step(np.zeros(venv.action_space.shape, dtype=np.float32))
+        venv.close()
 
 
 def _stage_simulate() -> None:

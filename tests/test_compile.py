@@ -31,7 +31,8 @@ def test_kernel_modules_list_every_cached_kernel():
     """KERNEL_MODULES names every module with an @njit(cache=True) kernel, and kernels() finds each one."""
     decorated = {}
     for path in PACKAGE.rglob("*.py"):
-        n = len(re.findall(r"^@njit\(cache=True\)", path.read_text(), flags=re.MULTILINE))
+        # "@njit(cache=True)" decorators and "name = njit(cache=True, ...)(f)" assignments
+        n = len(re.findall(r"^(?:@|\w+ = )njit\(cache=True[,)]", path.read_text(), flags=re.MULTILINE))
         if n:
             decorated[".".join(path.relative_to(ROOT).with_suffix("").parts)] = n
     assert set(decorated) == set(kernels.KERNEL_MODULES)
