@@ -425,7 +425,8 @@ def test_time_limit_truncates():
 
 
 def test_time_limit_of_the_mission_truncates_with_its_code(monkeypatch):
-    env = make(randomize=False)
+    """The per-robot path (``engine="reference"``, CaptureTask) ends at the mission's time limit."""
+    env = make(randomize=False, engine="reference")
     env.reset(seed=0)
     monkeypatch.setattr(env.unwrapped.task, "time_limit_s", 0.02)  # two control periods of 10 ms
     _, _, term, trunc, info = env.step(zeros(env))
@@ -435,11 +436,12 @@ def test_time_limit_of_the_mission_truncates_with_its_code(monkeypatch):
     assert info["failure_detail"] == "time limit 0.020 s reached" and info["is_success"] is False
 
 
-def test_mission_failure_code_reaches_info():
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_mission_failure_code_reaches_info(engine):
     """The env passes the mission's code on as it is: a grasp that cannot close ends in timeout."""
     cfg = load_config("three_link", overrides={"capture": {"max_relative_speed_m_s": 1e-9},
                                                "mission": {"capture_timeout_s": 0.2}})
-    env = make(config=cfg, randomize=False)
+    env = make(config=cfg, randomize=False, engine=engine)
     env.reset(seed=0)
     term = trunc = False
     while not (term or trunc):
