@@ -3,7 +3,6 @@ vector env, rendering. Short episodes where possible; the full-episode tests run
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 import warnings
 
 import gymnasium as gym
@@ -13,7 +12,7 @@ import pytest
 from flexcapture_env import FlexibleSpaceRobot, SimulationDiverged, load_config
 from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.envs import FAILURE_CODES, FlexCaptureEnv, FlexCaptureVectorEnv
-from flexcapture_env.envs.capture_env import failure_code, max_episode_steps_for, rigid_hand_start
+from flexcapture_env.envs.capture_env import max_episode_steps_for, rigid_hand_start
 from flexcapture_env.envs.observation import ObservationLayout
 from flexcapture_env.envs.rewards import COL, DEFAULT_WEIGHTS, INPUTS, TERMS, RewardFunction
 from flexcapture_env.mission import CaptureMission, Phase
@@ -43,9 +42,90 @@ def test_registration_specs():
         assert spec.entry_point == "flexcapture_env.envs.capture_env:FlexCaptureEnv"
         assert spec.vector_entry_point == "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
         assert spec.kwargs == {"config": config, **ENV_KWARGS[env_id]}
-        assert spec.max_episode_steps == max_episode_steps_for(**spec.kwargs)
+        assert spec.max_episode_steps == max(max_episode_steps_for(**{**spec.kwargs, "config": c})
+                                             for c in ENV_CONFIGS.values())
     assert gym.make("FlexCapture-v0").unwrapped.config.simulation.dt_s == 0.005
     register_envs()  # idempotent
+
+
+def _attitude_scale(env) -> float:
+    layout = env.unwrapped.layout
+    return 1.0 / float(layout.inv_scale[layout.slices["base_attitude"]][0])
+
+
+@pytest.mark.parametrize("env_id", IDS)
+@pytest.mark.parametrize("config", ["paper_2link", "three_link"])
+def test_config_kwarg_takes_that_configs_step_and_scales(env_id, config):
+    """An id's own settings (FlexCapture-v0: 5 ms step, fitted attitude scales) apply to its own
+    config only: ``config=`` another one runs with that config's step, period and scales."""
+    env = make(env_id, config=config)
+    own = load_config(config)
+    cfg = env.unwrapped.config
+    registered_own = ENV_CONFIGS[env_id] == config
+    overrides = ENV_KWARGS[env_id].get("config_defaults", {}).get(config, {}) if registered_own else {}
+    assert cfg.name == config
+    assert cfg.mission.control_period_s == own.mission.control_period_s
+    assert cfg.simulation.dt_s == overrides.get("physics_dt_s", own.simulation.dt_s)
+    expected_scale = overrides.get("observation_scales", {}).get("base_attitude", 0.05)
+    assert _attitude_scale(env) == pytest.approx(expected_scale, rel=1e-12)
+    episode = max_episode_steps_for(config=config, **ENV_KWARGS[env_id])
+    assert env.spec.max_episode_steps >= episode
+    env.reset(seed=0)
+    for _ in range(3):
+        _, reward, terminated, truncated, _ = env.step(zeros(env))
+        assert np.isfinite(reward) and not terminated and not truncated
+
+
+def test_config_kwarg_runs_a_whole_episode():
+    """FlexCapture-v0 with config="paper_2link" (the issue's failing call) captures and ends by
+    itself, before the registered TimeLimit."""
+    env = make("FlexCapture-v0", config="paper_2link", randomize=False)
+    env.reset(seed=0)
+    steps, terminated, truncated = 0, False, False
+    while not (terminated or truncated):
+        _, _, terminated, truncated, info = env.step(zeros(env))
+        steps += 1
+    assert terminated and info["is_success"] and info["failure"] is None
+    assert steps < env.spec.max_episode_steps
+
+
+@pytest.mark.parametrize(("env_id", "other_id"), [("FlexCapture-v0", "FlexCapturePaper-v0"),
+                                                  ("FlexCapturePaper-v0", "FlexCapture-v0")])
+def test_config_kwarg_gives_the_other_ids_env(env_id, other_id):
+    """config= the other id's config gives that id's env: the same observations and rewards, bit
+    for bit, except for the other id's own settings (FlexCapture-v0's step and scales)."""
+    config = ENV_CONFIGS[other_id]
+    own = ENV_KWARGS[other_id].get("config_defaults", {}).get(config, {})
+    env, other = make(env_id, config=config, **own), make(other_id)
+    actions = np.random.default_rng(2).uniform(-1, 1, (20, *env.action_space.shape)).astype(np.float32)
+    for e in (env, other):
+        e.reset(seed=7)
+    for a in actions:
+        obs, r, *_ = env.step(a)
+        obs_other, r_other, *_ = other.step(a)
+        assert obs.tobytes() == obs_other.tobytes() and r == r_other
+
+
+@pytest.mark.parametrize("config", ["paper_2link", "three_link"])
+def test_explicit_physics_step_wins_over_the_ids_setting(config):
+    env = make("FlexCapture-v0", config=config, physics_dt_s=0.002)
+    assert env.unwrapped.config.simulation.dt_s == 0.002
+    # None: the config's own step, also for the id's own config
+    env = make("FlexCapture-v0", config=config, physics_dt_s=None)
+    assert env.unwrapped.config.simulation.dt_s == load_config(config).simulation.dt_s
+    # the other settings of the id stay
+    if config == "three_link":
+        assert _attitude_scale(env) == pytest.approx(2.0e-3, rel=1e-12)
+
+
+def test_config_defaults_are_checked():
+    with pytest.raises(ValueError, match="cannot be set per config"):
+        make("FlexCapture-v0", config_defaults={"three_link": {"config": "paper_2link"}})
+    with pytest.raises(TypeError, match="must be a dict"):
+        make("FlexCapture-v0", config_defaults={"three_link": 0.005})
+    # a setting for a config the env does not run is not applied
+    env = make("FlexCapturePaper-v0", config_defaults={"three_link": {"physics_dt_s": 0.005}})
+    assert env.unwrapped.config.simulation.dt_s == 0.001
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -282,13 +362,9 @@ def test_observation_scales_set_the_entries_and_the_base_costs():
 
 # ------------------------------------------------------------------------------ episode ends
 def test_failure_codes():
-    assert failure_code(None) is None
-    assert failure_code("contact force 250.0 N above the limit 200 N at t = 4.5 s") == "force_limit"
-    assert failure_code("target escaped: handle 3.4 m from joint 1") == "escaped"
-    assert failure_code("no grasp within 3 s of the planned arrival") == "timeout"
-    assert failure_code("not stabilised: a joint still turns at 0.1 rad/s") == "not_stabilised"
-    assert failure_code("SimulationDiverged: t = 1 s") == "diverged"
-    assert set(FAILURE_CODES) >= {"force_limit", "escaped", "timeout", "not_stabilised", "diverged"}
+    """The env's codes: the mission's (each from the mission itself, tests/test_mission.py and
+    tests/test_contact.py), then its own."""
+    assert FAILURE_CODES == ("force_limit", "escaped", "timeout", "not_stabilised", "diverged", "time_limit")
 
 
 def test_force_limit_failure_terminates_with_metrics():
@@ -346,6 +422,32 @@ def test_time_limit_truncates():
         _, _, term, trunc, _ = env.step(zeros(env))
     assert trunc and not term
     assert set(METRIC_KEYS) <= set(env.unwrapped.episode_metrics())
+
+
+def test_time_limit_of_the_mission_truncates_with_its_code(monkeypatch):
+    """The per-robot path (``engine="reference"``, CaptureTask) ends at the mission's time limit."""
+    env = make(randomize=False, engine="reference")
+    env.reset(seed=0)
+    monkeypatch.setattr(env.unwrapped.task, "time_limit_s", 0.02)  # two control periods of 10 ms
+    _, _, term, trunc, info = env.step(zeros(env))
+    assert not (term or trunc) and info["failure"] is None
+    _, _, term, trunc, info = env.step(zeros(env))
+    assert trunc and not term and info["failure"] == "time_limit"
+    assert info["failure_detail"] == "time limit 0.020 s reached" and info["is_success"] is False
+
+
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_mission_failure_code_reaches_info(engine):
+    """The env passes the mission's code on as it is: a grasp that cannot close ends in timeout."""
+    cfg = load_config("three_link", overrides={"capture": {"max_relative_speed_m_s": 1e-9},
+                                               "mission": {"capture_timeout_s": 0.2}})
+    env = make(config=cfg, randomize=False, engine=engine)
+    env.reset(seed=0)
+    term = trunc = False
+    while not (term or trunc):
+        _, _, term, trunc, info = env.step(zeros(env))
+    assert term and not trunc and info["failure"] == "timeout" == env.unwrapped.mission.failure_code
+    assert info["failure_detail"].startswith("no grasp within 0.2 s")
 
 
 # ------------------------------------------------------------------------------ bad input
@@ -499,8 +601,8 @@ def test_human_mode_headless_does_not_crash():
     env.close()
 
 
-@pytest.mark.skipif(importlib.util.find_spec("moviepy") is None, reason="RecordVideo needs moviepy")
 def test_record_video(tmp_path):
+    """RecordVideo (moviepy: the dev and video extras) writes the rgb_array frames as an MP4."""
     env = gym.wrappers.RecordVideo(make(render_mode="rgb_array", randomize=False, max_episode_steps=20),
                                    str(tmp_path / "videos"), episode_trigger=lambda k: True, disable_logger=True)
     env.reset(seed=0)

@@ -272,7 +272,9 @@ class BatchedCapture:
         w.record.impulse_Ns = float(ws[wk.W_IMPULSE])
         w.record.capture_time_s = float(ws[wk.W_CAPTURE_T])
         m.phase = Phase(int(self.ms[i, core.M_PHASE]))
-        m.failure = self.failure_detail(i) if int(ws[wk.W_FAILURE]) != wk.FAIL_NONE else None
+        failed = int(ws[wk.W_FAILURE]) != wk.FAIL_NONE
+        m.failure = self.failure_detail(i) if failed else None
+        m.failure_code = self.failure(i) if failed else None
 
     def metrics(self, i: int) -> dict:
         """``CaptureMission.metrics`` of robot i from the running sums."""
