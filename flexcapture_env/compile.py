@@ -18,21 +18,35 @@ machine, and stores the machine code next to the module (``__pycache__``, or und
 ``cold_kernels`` reads numba's cache index through its ``Dispatcher._cache`` object (numba
 0.58-0.68); if numba's internals differ it treats every kernel as cold, so the notice shows
 once too often rather than never.
+
+Stale caches: numba keys each cache entry on the source file of the function itself, so a
+kernel that calls a kernel of another module (the batched core calls the world, contact,
+integrator, law and model kernels) keeps running the old callee's machine code after that
+module changes - measured: the core kept a replaced integrator and differed from the readable
+path by 3e-9. :func:`invalidate_stale_caches` keeps a digest of every kernel module and of the
+modules whose constants they compile in (``DEPENDENCY_MODULES``) beside the cache files and
+deletes the cache of every kernel module when it changes; ``kernels()`` runs it first, and so
+do ``BatchedCapture`` and the ``flexcapture`` commands.
 """
 from __future__ import annotations
 
 import argparse
+import hashlib
 import importlib
+import importlib.util
 import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 #: the modules with ``@njit(cache=True)`` kernels (``tests/test_compile.py`` checks the list)
 KERNEL_MODULES = (
+    "flexcapture_env.model._linalg",
     "flexcapture_env.model._kernel",
     "flexcapture_env.model._momentum_kernel",
     "flexcapture_env.planning._ik_kernel",
     "flexcapture_env.planning._reference_kernel",
+    "flexcapture_env.sim._midpoint_kernel",
     "flexcapture_env.sim._contact_kernel",
     "flexcapture_env.sim._world_kernel",
     "flexcapture_env.control._kernel",
@@ -40,20 +54,87 @@ KERNEL_MODULES = (
     "flexcapture_env.envs._core_kernel",
     "flexcapture_env.envs.rewards",
 )
+#: modules whose module-level constants the kernels compile in (offsets, tolerances, quadrature)
+DEPENDENCY_MODULES = (
+    "flexcapture_env.model.parameters",
+    "flexcapture_env.model.beam",
+    "flexcapture_env.sim.stepper",
+)
+#: the digest file written beside the cache entries of the kernel modules
+STAMP_NAME = "flexcapture_kernels.sha256"
 #: the notice printed before compiling (a 2-core machine: ~1 min idle, 7 min shared by several jobs)
 NOTICE = "compiling the physics kernels with numba (first run only: one to a few minutes; cached afterwards)"
 #: kernels the warm-up leaves alone: they compile on first use, if ever
-NOT_IN_WARM_UP = {
-    "flexcapture_env.model._kernel._lu_inverse": "called nowhere",
-}
+NOT_IN_WARM_UP: dict[str, str] = {}
 #: physics step of the warm-up mission [s]: the env's step, 5x fewer steps than the config's 1 ms
 WARM_UP_PHYSICS_DT_S = 0.005
 
 
-def kernels() -> dict:
-    """``{"module.function": dispatcher}`` of every cached numba kernel of ``KERNEL_MODULES``."""
+def _source(name: str) -> Path:
+    spec = importlib.util.find_spec(name)
+    if spec is None or spec.origin is None:
+        raise ImportError(f"cannot find the source of {name}")
+    return Path(spec.origin)
+
+
+def source_digest() -> str:
+    """sha256 of the kernel modules' and ``DEPENDENCY_MODULES``' sources, in order."""
+    h = hashlib.sha256()
+    for name in (*KERNEL_MODULES, *DEPENDENCY_MODULES):
+        h.update(name.encode())
+        h.update(_source(name).read_bytes())
+    return h.hexdigest()
+
+
+_checked = False
+
+
+def invalidate_stale_caches() -> int:
+    """Delete the cache entries of every kernel module if any kernel or dependency source changed
+    since they were written (module docstring); once per process. Returns the files removed."""
+    global _checked
+    if _checked:
+        return 0
+    _checked = True
     from numba.core.dispatcher import Dispatcher
 
+    digest = source_digest()
+    folders: dict[Path, set[str]] = {}
+    for name in KERNEL_MODULES:
+        module = importlib.import_module(name)
+        for obj in vars(module).values():
+            if isinstance(obj, Dispatcher) and getattr(obj, "__module__", name) == name:
+                try:
+                    folder = Path(obj._cache._cache_path)
+                except AttributeError:  # numba internals changed: nothing to guard
+                    return 0
+                folders.setdefault(folder, set()).add(_source(name).stem)
+                break
+    removed = 0
+    for folder, stems in folders.items():
+        stamp = folder / STAMP_NAME
+        if stamp.is_file() and stamp.read_text().strip() == digest:
+            continue
+        if folder.is_dir():
+            for stem in stems:
+                for pattern in (f"{stem}.*.nbi", f"{stem}.*.nbc"):
+                    for f in folder.glob(pattern):
+                        f.unlink(missing_ok=True)
+                        removed += 1
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            stamp.write_text(digest + "\n")
+        except OSError:  # a read-only cache location: numba falls back to its own
+            pass
+    return removed
+
+
+def kernels() -> dict:
+    """``{"module.function": dispatcher}`` of every cached numba kernel of ``KERNEL_MODULES``
+    (stale caches removed first: :func:`invalidate_stale_caches`)."""
+    from numba.core.dispatcher import Dispatcher
+
+    invalidate_stale_caches()
     found = {}
     for name in KERNEL_MODULES:
         module = importlib.import_module(name)
@@ -167,7 +248,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.check:
         for name in cold:
             print(name)
-        print(f"{len(cold)} of {len(kernels())} kernels not compiled yet" if cold else "every kernel is compiled and cached")
+        print(f"{len(cold)} of {len(kernels())} kernels not compiled yet" if cold
+              else "every kernel is compiled and cached")
         return 1 if cold else 0
     if not cold:
         print(f"every kernel ({len(kernels())}) is compiled and cached; nothing to do")

@@ -120,3 +120,27 @@ def test_package_main_reports_cold_kernels(monkeypatch, capsys):
     monkeypatch.setattr(kernels, "cold_kernels", lambda: ["a", "b"])
     assert package_main.main([]) == 0
     assert "numba kernels: 2 not compiled yet" in capsys.readouterr().out
+
+
+def test_stale_caches_of_every_kernel_module_are_removed(monkeypatch) -> None:
+    """A changed kernel source (here: a stamp that does not match the sources) removes the cache
+    entries of every kernel module - numba alone would keep a caller's machine code that has the
+    old callee compiled in - and writes the new digest; a matching stamp removes nothing."""
+    from pathlib import Path
+
+    from flexcapture_env import compile as fc
+    from flexcapture_env.sim import _world_kernel
+
+    folder = Path(_world_kernel.world_period._cache._cache_path)
+    folder.mkdir(parents=True, exist_ok=True)
+    fake = folder / "_world_kernel.fake_entry-1.py311.nbi"
+    fake.write_bytes(b"stale")
+    (folder / fc.STAMP_NAME).write_text("not the digest\n")
+    monkeypatch.setattr(fc, "_checked", False)
+    assert fc.invalidate_stale_caches() >= 1
+    assert not fake.exists()
+    assert (folder / fc.STAMP_NAME).read_text().strip() == fc.source_digest()
+    fake.write_bytes(b"kept")
+    monkeypatch.setattr(fc, "_checked", False)
+    assert fc.invalidate_stale_caches() == 0 and fake.exists()
+    fake.unlink()

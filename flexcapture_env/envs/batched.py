@@ -21,9 +21,10 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from flexcapture_env.compile import invalidate_stale_caches
 from flexcapture_env.config import Config
 from flexcapture_env.envs import _core_kernel as core
-from flexcapture_env.envs.capture_env import FAILURE_CODES, PHASE_NAMES, CaptureTask, EnvOptions
+from flexcapture_env.envs.capture_env import FAILURE_CODES, CaptureTask, EnvOptions
 from flexcapture_env.envs.randomization import EpisodeParameters
 from flexcapture_env.envs.rewards import INPUTS
 from flexcapture_env.mission import Phase
@@ -42,6 +43,7 @@ class BatchedCapture:
     """
 
     def __init__(self, options: EnvOptions, n_robots: int, config: Config | None = None):
+        invalidate_stale_caches()  # before any kernel loads its machine code
         first = CaptureTask(options, config)
         self.tasks = [first] + [CaptureTask(options, first.config) for _ in range(n_robots - 1)]
         for task in self.tasks[1:]:  # share the controller model and the nominal plant

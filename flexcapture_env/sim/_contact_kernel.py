@@ -26,8 +26,8 @@ import numpy as np
 from numba import njit
 
 from flexcapture_env.model._kernel import avf_step, dynamics
-from flexcapture_env.sim._midpoint_kernel import midpoint_run
 from flexcapture_env.model.parameters import I_N_DOF
+from flexcapture_env.sim._midpoint_kernel import midpoint_run
 
 DONE, GRASP, STIFFNESS, FORCE_LIMIT, NEWTON_FAILED = 0, 1, 2, 3, 4
 #: the robot's step in a substep (``stepper.INTEGRATORS``' order): AVF, projected midpoint

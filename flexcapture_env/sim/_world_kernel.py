@@ -270,7 +270,8 @@ def _contact_step(fpar, ipar, D, free, angle_row, q, qd, p, Q, dt, n_sub, con, t
             if not _attach(fpar, ipar, q, qd, p, pose_v, J, tgt, ws, t + j * h, work):
                 _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, t + j * h)
                 return
-            if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, (n_sub - j) * h, 1, tol, max_iter, work, integrator):
+            if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, (n_sub - j) * h, 1, tol, max_iter, work,
+                                   integrator):
                 _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, t + j * h)
             return
         if status == ck.STIFFNESS:
@@ -323,7 +324,8 @@ def world_period(fpar, ipar, D, free, angle_row, mount, reach_limit_m, q, qd, p,
     while ws[W_FAILURE] == FAIL_NONE:
         if ws[W_GRASPED] != 0.0:
             if k < n_steps:
-                if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, dt, n_steps - k, tol, max_iter, work, integrator):
+                if not physics_advance(fpar, ipar, D, free, q, qd, p, Q, dt, n_steps - k, tol, max_iter, work,
+                                       integrator):
                     _fail(ws, FAIL_DIVERGED, DIVERGED_NEWTON, ws[W_T])
                 ws[W_T] += (n_steps - k) * dt
             break
