@@ -37,9 +37,25 @@ from pathlib import Path
 
 import numpy as np
 
-from agents.evaluate import (CONFIDENCE, METRICS, EpisodeJob, _check_counts, _kwargs, _strip_series, add_common,
-                             agent_job, format_value, load_agent, mean_interval, metric_title, run_episodes,
-                             summarize, write_episodes_csv, write_json, write_summary_csv)
+from agents.evaluate import (
+    CONFIDENCE,
+    METRICS,
+    EpisodeJob,
+    _check_counts,
+    _kwargs,
+    _strip_series,
+    add_common,
+    agent_job,
+    format_value,
+    load_agent,
+    mean_interval,
+    metric_title,
+    run_episodes,
+    summarize,
+    write_episodes_csv,
+    write_json,
+    write_summary_csv,
+)
 from agents.train import set_torch_threads
 
 #: metrics where lower is better (for the markdown's "better" marks); the others: higher is better

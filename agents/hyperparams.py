@@ -308,7 +308,7 @@ class ResidualSettings:
     actor_burn_in_steps: int = 0
 
     @classmethod
-    def parse(cls, value: Any, where: str = "residual") -> "ResidualSettings":
+    def parse(cls, value: Any, where: str = "residual") -> ResidualSettings:
         """Validated settings from a mapping with ``RESIDUAL_KEYS`` (None: the defaults);
         ``where`` names the source in error messages."""
         if value is None:

@@ -117,7 +117,8 @@ def _plot(robot, res, mom, tips_v, path: Path) -> Path:
     ax[1, 2].set(title=f"Arm snapshots (deformation x{exaggeration:.0f})", xlabel="x [m]", ylabel="y [m]")
     ax[1, 2].axis("equal")
     ax[1, 2].legend(fontsize=8)
-    fig.suptitle(f"FlexCapture: free-floating {robot.n_links}-link flexible robot ({robot.robot_config.links[0].n_elements} el./link)")
+    fig.suptitle(f"FlexCapture: free-floating {robot.n_links}-link flexible robot "
+                 f"({robot.robot_config.links[0].n_elements} el./link)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

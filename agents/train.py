@@ -398,9 +398,17 @@ def run_train(args) -> int:
     from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.utils import set_random_seed
 
-    from agents.callbacks import (CheckpointSaver, EpisodeMetricsCallback, SaveBestModel,
-                                  SeededEvalCallback, StopAtTimesteps, StopOnSignal, graceful_signals,
-                                  latest_checkpoint, save_model_files)
+    from agents.callbacks import (
+        CheckpointSaver,
+        EpisodeMetricsCallback,
+        SaveBestModel,
+        SeededEvalCallback,
+        StopAtTimesteps,
+        StopOnSignal,
+        graceful_signals,
+        latest_checkpoint,
+        save_model_files,
+    )
     from agents.residual import ActorBurnInCallback, is_residual_env
 
     set_torch_threads(args.threads)

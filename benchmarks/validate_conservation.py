@@ -59,7 +59,8 @@ def main() -> None:
             start = time.perf_counter()
             res = simulate(robot, q0, qd0, duration, dt, torque=tau, method=method)
             drift = momentum_drift(robot, res)
-            print(f"{name:<12} momentum {method:<9} {duration:>5.1f} s: drift/scale p_x {drift[0]:.2e} p_y {drift[1]:.2e} "
+            print(f"{name:<12} momentum {method:<9} {duration:>5.1f} s: "
+                  f"drift/scale p_x {drift[0]:.2e} p_y {drift[1]:.2e} "
                   f"L_z {drift[2]:.2e}  ({time.perf_counter() - start:.0f} s wall)")
         undamped = FlexibleSpaceRobot(load_config(name, overrides={"robot": {"stiffness_damping_s": 0.0}}))
         qs = static_deflection(undamped, TIP_FORCE_N[name])
@@ -67,7 +68,8 @@ def main() -> None:
             start = time.perf_counter()
             res = simulate(undamped, qs, np.zeros(robot.n_dof), duration, dt, method=method)
             E = np.array([undamped.kinetic_energy(q, qd) + undamped.strain_energy(q) for q, qd in zip(res.q, res.qd)])
-            print(f"{name:<12} energy   {method:<9} {duration:>5.1f} s: |E - E0|/E0 max {np.max(np.abs(E - E[0])) / E[0]:.2e}"
+            print(f"{name:<12} energy   {method:<9} {duration:>5.1f} s: "
+                  f"|E - E0|/E0 max {np.max(np.abs(E - E[0])) / E[0]:.2e}"
                   f"  ({time.perf_counter() - start:.0f} s wall)")
 
 

@@ -8,8 +8,8 @@ package registers ``FlexCapture-v0`` and ``FlexCapturePaper-v0`` with Gymnasium.
 """
 from flexcapture_env.config import ConfigError, load_config
 from flexcapture_env.model import FlexibleSpaceRobot
-from flexcapture_env.sim import SimulationDiverged, SimulationResult, simulate
 from flexcapture_env.registration import register_envs
+from flexcapture_env.sim import SimulationDiverged, SimulationResult, simulate
 
 __all__ = [
     "ConfigError",

@@ -192,7 +192,7 @@ def _has_default(field: dataclasses.Field) -> bool:
     )
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _type_hints(cls: type) -> dict[str, Any]:
     return typing.get_type_hints(cls)
 

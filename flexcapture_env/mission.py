@@ -204,7 +204,8 @@ class CaptureMission:
                 self.phase = Phase.DONE
             else:
                 self._fail(NOT_STABILISED, f"not stabilised: a joint still turns at {rate:.3g} rad/s after "
-                                           f"{s.stabilise_duration_s:g} s (limit {s.stabilised_joint_rate_rad_s:g} rad/s)")
+                                           f"{s.stabilise_duration_s:g} s "
+                                           f"(limit {s.stabilised_joint_rate_rad_s:g} rad/s)")
 
     def _fail(self, code: str, message: str) -> None:
         if code not in MISSION_FAILURE_CODES:

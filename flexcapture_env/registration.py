@@ -60,7 +60,8 @@ def registered_max_episode_steps(env_id: str) -> int:
     (``ENV_CONFIGS``), each with the id's settings, so ``config=`` any of them is not cut short."""
     from flexcapture_env.envs.capture_env import max_episode_steps_for
 
-    return max(max_episode_steps_for(config=config, **ENV_KWARGS[env_id]) for config in dict.fromkeys(ENV_CONFIGS.values()))
+    return max(max_episode_steps_for(config=config, **ENV_KWARGS[env_id])
+               for config in dict.fromkeys(ENV_CONFIGS.values()))
 
 
 def register_envs() -> None:

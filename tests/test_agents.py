@@ -174,7 +174,8 @@ def test_residual_start_callback(algo):
             model = cls("MlpPolicy", venv, seed=0, device="cpu", policy_kwargs={"net_arch": [8]}, **kw)
             assert not actor_output_is_zero(model)
             burn_in = 1000 if algo == "sac" else 0
-            critic_before = [p.clone() for p in (model.critic if algo == "sac" else model.policy.value_net).parameters()]
+            critic_before = [p.clone()
+                             for p in (model.critic if algo == "sac" else model.policy.value_net).parameters()]
             model.learn(40, callback=ResidualStart(log_std_init=-2.0, actor_burn_in_steps=burn_in))
             assert model._n_updates > 0
             critic_after = list((model.critic if algo == "sac" else model.policy.value_net).parameters())

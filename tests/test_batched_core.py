@@ -29,7 +29,7 @@ N_STATES = 6
 ANGLE_SPREAD_RAD, DEFLECTION_M, RATE, FORCE_N = 0.1, 1e-3, 0.2, 3.0
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def mission(name: str) -> CaptureMission:
     return CaptureMission(load_config(name))
 

@@ -61,12 +61,12 @@ JOINT_SWING_RAD = 0.1
 HAND_CIRCLE_M = 0.01
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _base_robot(name: str) -> FlexibleSpaceRobot:
     return FlexibleSpaceRobot(load_config(name))
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def model(name: str, variant: str) -> tuple[FlexibleSpaceRobot, tuple[int, ...]]:
     """(robot, frozen) of a variant."""
     robot = _base_robot(name)

@@ -16,7 +16,7 @@ The simulations are short (<= 4 s at dt = 1 ms).
 from __future__ import annotations
 
 import math
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import pytest

@@ -210,7 +210,8 @@ def test_randomisation_within_ranges():
         assert m.target.config.mass_kg == pytest.approx(cfg.target.mass_kg * p.target_mass_scale)
         links = m.plant.robot_config.links
         for k, link in enumerate(links):  # plant scaled, controller model nominal
-            assert link.youngs_modulus_Pa == pytest.approx(cfg.robot.links[k].youngs_modulus_Pa * p.link_stiffness_scale[k])
+            assert link.youngs_modulus_Pa == pytest.approx(
+                cfg.robot.links[k].youngs_modulus_Pa * p.link_stiffness_scale[k])
             assert link.tip_mass_kg == pytest.approx(cfg.robot.links[k].tip_mass_kg * p.tip_mass_scale[k])
         assert m.model.robot_config.links == cfg.robot.links
 
@@ -225,13 +226,15 @@ def test_zero_residual_equals_the_baseline_mission():
     p = u.episode_parameters
     nominal = load_config("three_link")
     # the registered physics step
-    nominal = dataclasses.replace(nominal, simulation=dataclasses.replace(nominal.simulation, dt_s=u.config.simulation.dt_s))
+    nominal = dataclasses.replace(
+        nominal, simulation=dataclasses.replace(nominal.simulation, dt_s=u.config.simulation.dt_s))
     assert nominal.simulation.dt_s == 0.005
     # the same episode, built independently from the public API
     target_cfg = dataclasses.replace(nominal.target, mass_kg=nominal.target.mass_kg * p.target_mass_scale,
                                      inertia_kgm2=nominal.target.inertia_kgm2 * p.target_mass_scale)
     cfg = dataclasses.replace(nominal, target=target_cfg)
-    links = tuple(dataclasses.replace(link, youngs_modulus_Pa=link.youngs_modulus_Pa * s, tip_mass_kg=link.tip_mass_kg * m)
+    links = tuple(dataclasses.replace(link, youngs_modulus_Pa=link.youngs_modulus_Pa * s,
+                                      tip_mass_kg=link.tip_mass_kg * m)
                   for link, s, m in zip(nominal.robot.links, p.link_stiffness_scale, p.tip_mass_scale))
     plant = FlexibleSpaceRobot(dataclasses.replace(nominal.robot, links=links))
     direct = CaptureMission(cfg, target=TargetBody.at_rest(target_cfg, handle_position_m=p.handle_position_m),
@@ -296,7 +299,8 @@ def test_observation_layout_is_documented():
     obs, _ = env.reset(seed=0)
     sl = env.unwrapped.layout.slices
     assert obs.dtype == np.float32 and obs.shape == (34,)
-    np.testing.assert_allclose(obs[sl["joint_angle"]], load_config("three_link").robot.initial_joint_angles_rad, atol=1e-6)
+    np.testing.assert_allclose(obs[sl["joint_angle"]], load_config("three_link").robot.initial_joint_angles_rad,
+                               atol=1e-6)
     assert obs[sl["phase"]].tolist() == [1.0, 0.0, 0.0] and obs[sl["time_left"]][0] == 1.0
     assert obs[sl["grasped"]][0] == 0.0
     assert np.all(obs[sl["base_position"]] == 0) and np.all(obs[sl["contact_force"]] == 0)
@@ -418,7 +422,7 @@ def test_divergence_ends_the_episode_compiled():
 def test_time_limit_truncates():
     env = make(max_episode_steps=5)
     env.reset(seed=0)
-    for k in range(5):
+    for _ in range(5):
         _, _, term, trunc, _ = env.step(zeros(env))
     assert trunc and not term
     assert set(METRIC_KEYS) <= set(env.unwrapped.episode_metrics())

@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from reference_solutions import rotating_beam_in_plane_first
 
 from flexcapture_env import FlexibleSpaceRobot, load_config
-from reference_solutions import rotating_beam_in_plane_first
 
 LENGTH_M = 1.0
 DIAMETER_M = 0.01  # slender steel rod: EA L^2 / EI = 1.6e5, close to inextensible

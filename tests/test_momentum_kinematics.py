@@ -26,7 +26,7 @@ from flexcapture_env.model.momentum import (
 CONFIGS = ("three_link", "paper_2link")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def robot_for(name: str) -> FlexibleSpaceRobot:
     return FlexibleSpaceRobot(load_config(name))
 

@@ -34,10 +34,10 @@ from collections.abc import Mapping
 
 import numpy as np
 import pytest
+import reference_solutions as ref
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import reference_solutions as ref
 from flexcapture_env import FlexibleSpaceRobot, load_config, simulate
 
 CONFIGS = ("three_link", "paper_2link")
@@ -64,7 +64,7 @@ def config_dict(name_or_dict) -> dict:
     return copy.deepcopy(cfg.to_dict())
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def robot_for(name: str, n_elements: int | None = None, undamped: bool = False) -> FlexibleSpaceRobot:
     d = config_dict(name)
     if undamped:
@@ -220,7 +220,8 @@ ONE_LINK = {
 
 def one_link_robot(n_elements: int, tip_mass: float = 0.0, tip_inertia: float = 0.0, **link_overrides):
     d = copy.deepcopy(ONE_LINK)
-    d["robot"]["links"][0].update(tip_mass_kg=tip_mass, tip_inertia_kgm2=tip_inertia, n_elements=n_elements, **link_overrides)
+    d["robot"]["links"][0].update(tip_mass_kg=tip_mass, tip_inertia_kgm2=tip_inertia, n_elements=n_elements,
+                                  **link_overrides)
     return FlexibleSpaceRobot(load_config(d), n_elements=n_elements), d
 
 
@@ -268,7 +269,8 @@ def test_cantilever_bending_frequencies_converge(mu, j):
         p = robot.link_properties(0)
         bending, _ = clamped_modes(robot, n)
         assert len(bending) == 2 * n
-        exact = ref.cantilever_frequencies_hz(2, p["EI_Nm2"], p["mass_per_length_kg_m"], p["length_m"], p["tip_mass_kg"], p["tip_inertia_kgm2"])
+        exact = ref.cantilever_frequencies_hz(2, p["EI_Nm2"], p["mass_per_length_kg_m"], p["length_m"],
+                                              p["tip_mass_kg"], p["tip_inertia_kgm2"])
         errors.append(np.abs(bending[:2] / exact - 1.0))
     errors = np.array(errors)  # (4 discretisations, 2 modes)
     assert np.all(errors[-1] < 5e-3), errors
@@ -289,7 +291,8 @@ def test_cantilever_axial_frequencies(mu):
         p = robot.link_properties(0)
         _, axial = clamped_modes(robot, n)
         assert len(axial) == n
-        exact = ref.axial_clamped_free_frequencies_hz(2, p["EA_N"], p["mass_per_length_kg_m"], p["length_m"], p["tip_mass_kg"])
+        exact = ref.axial_clamped_free_frequencies_hz(2, p["EA_N"], p["mass_per_length_kg_m"], p["length_m"],
+                                                      p["tip_mass_kg"])
         errs.append(abs(axial[0] / exact[0] - 1.0))
     assert errs[-1] < 1e-2, errs
     assert abs(axial[1] / exact[1] - 1.0) < 2e-2
@@ -329,7 +332,8 @@ def test_link_properties_match_config():
 def rigid_args(name: str, robot: FlexibleSpaceRobot):
     base = config_dict(name)["robot"]["base"]
     links = [robot.link_properties(i) for i in range(robot.n_links)]
-    return dict(base_mass=base["mass_kg"], base_inertia=base["inertia_kgm2"], mount_xy=base["joint1_mount_m"], links=links)
+    return dict(base_mass=base["mass_kg"], base_inertia=base["inertia_kgm2"], mount_xy=base["joint1_mount_m"],
+                links=links)
 
 
 def random_rigid_state(robot, rng):

@@ -30,7 +30,7 @@ MOVE_2L = np.array([-0.05, 0.0])
 T_2L = 2.0
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def robot_for(name: str) -> FlexibleSpaceRobot:
     return FlexibleSpaceRobot(load_config(name))
 
@@ -41,7 +41,7 @@ def start_and_target(name: str, move: np.ndarray):
     return robot, q0, qd0, robot.end_effector(q0)[:2] + move
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def plan_for(name: str, mode: str):
     move, T = (MOVE_3L, T_3L) if name == "three_link" else (MOVE_2L, T_2L)
     robot, q0, _, target = start_and_target(name, move)
@@ -288,7 +288,8 @@ def test_three_link_reactionless_move_keeps_base_attitude():
 def test_paper_2link_base_rotates():
     """Two joints cannot hold the base attitude while the hand follows the line (paper Fig. 2)."""
     plan, res, theta0, miss, _ = execute("paper_2link", "generalized_jacobian", T_2L + 0.5)
-    print(f"\npaper_2link 5 cm move: base rotates {theta0[-1]:.4f} rad (planned {plan.predicted_base_rotation_rad:.4f}), "
+    print(f"\npaper_2link 5 cm move: base rotates {theta0[-1]:.4f} rad "
+          f"(planned {plan.predicted_base_rotation_rad:.4f}), "
           f"base moves {np.linalg.norm(res.q[-1, :2] - res.q[0, :2]) * 1e3:.2f} mm, hand miss {miss:.2e} m")
     assert abs(theta0[-1]) > 0.05
     assert abs(theta0[-1] - plan.predicted_base_rotation_rad) < 1e-3 * abs(plan.predicted_base_rotation_rad)

@@ -9,7 +9,6 @@ import math
 
 import numpy as np
 import pytest
-
 import reference_solutions as ref
 
 
@@ -191,7 +190,8 @@ def _bodies_by_positions(q, base_mass, base_inertia, mount_xy, links):
     x0, y0, th0 = q[:3]
     out = [(base_mass, base_inertia, np.array([x0, y0]), th0)]
     o = np.array([x0, y0]) + np.array(
-        [math.cos(th0) * mount_xy[0] - math.sin(th0) * mount_xy[1], math.sin(th0) * mount_xy[0] + math.cos(th0) * mount_xy[1]]
+        [math.cos(th0) * mount_xy[0] - math.sin(th0) * mount_xy[1],
+         math.sin(th0) * mount_xy[0] + math.cos(th0) * mount_xy[1]]
     )
     phi = th0
     for i, lk in enumerate(links):
@@ -229,7 +229,8 @@ def test_rigid_mass_matrix_against_numerical_kinematics(seed):
     total = BASE["base_mass"] + sum(l["length_m"] * l["mass_per_length_kg_m"] + l["tip_mass_kg"] for l in LINKS3)
     assert abs(M[0, 0] - total) < 1e-12 and abs(M[1, 1] - total) < 1e-12 and abs(M[0, 1]) < 1e-12
     # central FD of positions: truncation ~h^2 = 1e-12, round-off ~1e-16/1e-6 = 1e-10 relative
-    M_fd = _fd_mass_matrix(q, base_mass=BASE["base_mass"], base_inertia=BASE["base_inertia"], mount_xy=BASE["mount_xy"], links=LINKS3)
+    M_fd = _fd_mass_matrix(q, base_mass=BASE["base_mass"], base_inertia=BASE["base_inertia"],
+                           mount_xy=BASE["mount_xy"], links=LINKS3)
     np.testing.assert_allclose(M, M_fd, rtol=0, atol=1e-8 * abs(M).max())
 
 
@@ -272,7 +273,8 @@ def test_zero_momentum_closed_form(link, seed):
     """
     rng = np.random.default_rng(seed)
     m0, I0 = 37.0, 4.2
-    q = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3), rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi)])
+    q = np.array([rng.uniform(-3, 3), rng.uniform(-3, 3),
+                  rng.uniform(-math.pi, math.pi), rng.uniform(-math.pi, math.pi)])
     M = ref.rigid_chain_mass_matrix(m0, I0, [0.0, 0.0], [link], q)
     qdot = 0.37
     qd_base = np.linalg.solve(M[:3, :3], -M[:3, 3] * qdot)

@@ -1,7 +1,7 @@
 """Shared pieces of the controllers: gain vectors, references, torque limits."""
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 

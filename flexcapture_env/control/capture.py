@@ -85,7 +85,7 @@ path problem for the planner, not a feedback law.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

@@ -57,7 +57,7 @@ plant's own vibration.
 """
 from __future__ import annotations
 
-from typing import Sequence
+from collections.abc import Sequence
 
 import numpy as np
 

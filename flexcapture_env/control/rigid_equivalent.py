@@ -51,8 +51,8 @@ by the tracking loop, so a joint loop on (y, w) is also a vibration damper.
 """
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
-from typing import Sequence
 
 import numpy as np
 

@@ -23,6 +23,7 @@ kernel), those of the mission in ``ms`` (``M_*`` below), shared settings in ``se
 from __future__ import annotations
 
 import math
+
 import numpy as np
 from numba import njit, prange
 

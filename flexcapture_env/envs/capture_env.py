@@ -95,7 +95,7 @@ class EnvOptions:
         return tuple(f.name for f in dataclasses.fields(cls))
 
     @classmethod
-    def from_kwargs(cls, kwargs: Mapping, owner: str = "FlexCaptureEnv") -> "EnvOptions":
+    def from_kwargs(cls, kwargs: Mapping, owner: str = "FlexCaptureEnv") -> EnvOptions:
         valid = cls.valid_names()
         unknown = [k for k in kwargs if k not in valid]
         if unknown:
@@ -187,7 +187,8 @@ class EnvOptions:
             cfg = dataclasses.replace(cfg, mission=dataclasses.replace(
                 cfg.mission, control_period_s=1.0 / float(self.control_frequency_hz)))
         if self.physics_dt_s is not None:
-            cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=float(self.physics_dt_s)))
+            cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation,
+                                                                          dt_s=float(self.physics_dt_s)))
         if self.integrator is not None:
             cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, integrator=self.integrator))
         dt, period = cfg.simulation.dt_s, cfg.mission.control_period_s
@@ -656,7 +657,8 @@ class FlexCaptureEnv(gym.Env):
         terms, total = self.reward_function.evaluate(self._reward_row)
         reward = float(total[0])
         obs = self._observe()
-        info = {"t": task.mission.t, "phase": Phase(task.mission.phase).name, "tau_baseline": task.last_tau_baseline.copy(),
+        info = {"t": task.mission.t, "phase": Phase(task.mission.phase).name,
+                "tau_baseline": task.last_tau_baseline.copy(),
                 "tau_applied": task.tau_applied.copy(), "reward_terms": {k: float(v[0]) for k, v in terms.items()},
                 "failure": task.failure}
         terminated = task.ended and not task.truncated

@@ -110,7 +110,7 @@ class ObservationLayout:
     noisy: np.ndarray  # (size,) bool
 
     @classmethod
-    def build(cls, n_joints: int, torque_limit_Nm, scales: Mapping[str, float] | None = None) -> "ObservationLayout":
+    def build(cls, n_joints: int, torque_limit_Nm, scales: Mapping[str, float] | None = None) -> ObservationLayout:
         """The layout for ``n_joints``; ``scales`` overrides entries of :data:`SCALES` (``resolve_scales``)."""
         scales = resolve_scales(scales)
         limit = np.asarray(torque_limit_Nm, dtype=float).reshape(-1)

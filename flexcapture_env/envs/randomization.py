@@ -87,7 +87,7 @@ class EpisodeParameters:
     tip_mass_scale: tuple[float, ...] = ()
 
     @classmethod
-    def nominal(cls, config: Config) -> "EpisodeParameters":
+    def nominal(cls, config: Config) -> EpisodeParameters:
         n = config.robot.n_links
         return cls(tuple(float(x) for x in config.target.handle_position_m), 1.0, (1.0,) * n, (1.0,) * n)
 
@@ -112,7 +112,8 @@ def sample_parameters(rng: np.random.Generator, config: Config, ranges: Randomiz
                              tuple(float(s) for s in tip))
 
 
-def plant_robot_config(robot: RobotConfig, stiffness_scale: Sequence[float], tip_mass_scale: Sequence[float]) -> RobotConfig:
+def plant_robot_config(robot: RobotConfig, stiffness_scale: Sequence[float],
+                       tip_mass_scale: Sequence[float]) -> RobotConfig:
     """``robot`` with link k's Young's modulus times ``stiffness_scale[k]`` and its tip mass times
     ``tip_mass_scale[k]`` (the true plant of a model-error episode)."""
     if len(stiffness_scale) != robot.n_links or len(tip_mass_scale) != robot.n_links:

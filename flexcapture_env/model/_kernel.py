@@ -721,7 +721,6 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
     tmp = np.empty(nf)
     Mf = np.empty((nf, nf))
     A = np.empty((nf, nf))
-    b = np.empty(nf)
     p1f = np.empty(nf)
     Jac = work.jac
     pivJ = work.piv
@@ -880,7 +879,6 @@ def avf_step(fpar, ipar, D, q0, qd0, p0, Q, h, free, q1c, qd1c, tol, max_iter, q
 @njit(cache=True)
 def generalized_momentum(fpar, ipar, q, qd):
     """p = M(q) qd."""
-    n = ipar[I_N_DOF]
     M = dynamics(fpar, ipar, q, qd, 1)[0]
     return M @ qd
 

@@ -42,8 +42,9 @@ inertias add nothing to c). Each joint motor adds its armature B_i (rotor inerti
 ratio squared) as T_i = 1/2 B_i theta_i_dot^2 (the usual reflected-inertia model, MuJoCo's
 ``armature``): the rotor's spin relative to its stator is kept, its tiny absolute spin with
 the link is neglected, so it enters M on the joint diagonal only and, being invariant under
-the base symmetries, leaves the momentum first integrals - the bodies' p and L_z - intact. dM/dt - 2C = sum m (dJ^T J - J^T dJ) is skew-symmetric, and
-Lagrange's equations, paper eq. 2, read
+the base symmetries, leaves the momentum first integrals - the bodies' p and L_z - intact.
+dM/dt - 2C = sum m (dJ^T J - J^T dJ) is skew-symmetric, and Lagrange's equations, paper
+eq. 2, read
 
     M(q) q_ddot + c(q, q_dot) + dV/dq + D q_dot = Q = [F_base; tau; 0] + J_ee^T F_h,
 
@@ -83,7 +84,8 @@ class FrameMotion:
 def _element_nodal_indices(par: RobotParameters, link: int, element: int) -> list[int | None]:
     """Indices in q of the element's six nodal coordinates (None: clamped root)."""
     start = par.flex_offset[link]
-    first = [None, None, None] if element == 0 else list(range(start + NODE_DOF * (element - 1), start + NODE_DOF * element))
+    first = ([None, None, None] if element == 0
+             else list(range(start + NODE_DOF * (element - 1), start + NODE_DOF * element)))
     second = list(range(start + NODE_DOF * element, start + NODE_DOF * (element + 1)))
     return first + second
 

@@ -93,7 +93,7 @@ class RobotParameters:
         return int(self.flex_offset[link] + NODE_DOF * (self.n_elements[link] - 1))
 
     @classmethod
-    def from_config(cls, robot: RobotConfig, n_elements: int | None = None) -> "RobotParameters":
+    def from_config(cls, robot: RobotConfig, n_elements: int | None = None) -> RobotParameters:
         links = robot.links
         if n_elements is not None and (int(n_elements) != n_elements or n_elements < 1):
             raise ValueError(f"n_elements must be a positive integer, got {n_elements!r}")

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import Iterable, Sequence
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 import scipy.linalg
@@ -59,7 +59,7 @@ class FlexibleSpaceRobot:
             return NumbaBackend(self.params, self.fpar, self.ipar, self._hand_angle_row)
         return NumpyBackend(self.params)
 
-    def with_payload(self, mass_kg: float, inertia_kgm2: float, offset_m) -> "FlexibleSpaceRobot":
+    def with_payload(self, mass_kg: float, inertia_kgm2: float, offset_m) -> FlexibleSpaceRobot:
         """A copy of this robot whose hand rigidly holds a payload (a grasped target): mass [kg],
         inertia about its centre of mass [kg m^2], centre-of-mass offset (x, y) [m] in the frame of
         the last tip body (the hand frame of ``end_effector``)."""

@@ -26,7 +26,7 @@ class TargetBody:
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
 
     @classmethod
-    def at_rest(cls, config: TargetConfig, handle_position_m=None, angle_rad: float | None = None) -> "TargetBody":
+    def at_rest(cls, config: TargetConfig, handle_position_m=None, angle_rad: float | None = None) -> TargetBody:
         """The target at rest with its handle at ``handle_position_m`` (default: the config's)."""
         angle = config.angle_rad if angle_rad is None else float(angle_rad)
         handle = np.asarray(config.handle_position_m if handle_position_m is None else handle_position_m, float)

@@ -26,8 +26,9 @@ space (same cycloidal timing) from the start to end angles chosen by ``end``:
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 

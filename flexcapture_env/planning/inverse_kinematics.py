@@ -39,11 +39,11 @@ naive joint-interpolated move, to predict the base pose it produces.
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
-
 from scipy.integrate import solve_ivp
 
 from flexcapture_env.model.momentum import NotRedundantError, free_floating_maps
@@ -153,7 +153,8 @@ class _Task:
             return np.linalg.solve(A, b)
         return np.linalg.pinv(A) @ b  # more joints than task rows: minimum-norm rates
 
-    def _direction(self, x: np.ndarray, s: float, feed: np.ndarray, gain: float) -> tuple[np.ndarray, float, float, float]:
+    def _direction(self, x: np.ndarray, s: float, feed: np.ndarray,
+                   gain: float) -> tuple[np.ndarray, float, float, float]:
         """Compiled (dx, cond(A), |task error|, |hand error|), d theta = A^-1 (feed + gain error);
         dx is not filled when A is singular (the caller checks cond)."""
         out = np.empty(3 + self.n)
@@ -204,7 +205,8 @@ def _integrate(f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, s0: 
     """x(s1) from dx/ds = f(x, s), x(s0) = x: adaptive DOP853 (steps shrink where the rates grow)."""
     sol = solve_ivp(lambda s, y: f(y, s), (s0, s1), x, method="DOP853", rtol=RTOL, atol=ATOL)
     if not sol.success:
-        raise ValueError(f"zero-momentum kinematics integration failed between s = {s0:.4f} and {s1:.4f}: {sol.message}")
+        raise ValueError(f"zero-momentum kinematics integration failed between s = {s0:.4f} and {s1:.4f}: "
+                         f"{sol.message}")
     return sol.y[:, -1]
 
 

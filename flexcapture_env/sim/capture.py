@@ -268,7 +268,8 @@ class CaptureWorld:
         if len(over):
             k = int(over[0])
             self.record.fail(FORCE_LIMIT, f"contact force {magnitudes[k]:.1f} N above the limit "
-                                          f"{self.capture_cfg.max_contact_force_N:g} N at t = {self.t + (j0 + k) * h:.4f} s")
+                                          f"{self.capture_cfg.max_contact_force_N:g} N "
+                                          f"at t = {self.t + (j0 + k) * h:.4f} s")
 
     def _contact_step_compiled(self, Q: np.ndarray) -> None:
         """``_contact_substeps_python`` in one compiled call per hand-over (``_contact_kernel``)."""
@@ -401,4 +402,5 @@ class CaptureWorld:
         distance = math.hypot(handle[0] - (q[0] + (c * mx - s * my)), handle[1] - (q[1] + (s * mx + c * my)))
         if distance > self.reach_m + self.capture_cfg.escape_margin_m:
             self.record.fail(ESCAPED, f"target escaped: handle {distance:.3f} m from joint 1, beyond the reach "
-                                      f"{self.reach_m:.3f} m + {self.capture_cfg.escape_margin_m:g} m at t = {self.t:.3f} s")
+                                      f"{self.reach_m:.3f} m + {self.capture_cfg.escape_margin_m:g} m "
+                                      f"at t = {self.t:.3f} s")
