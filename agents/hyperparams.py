@@ -35,6 +35,7 @@ import copy
 import difflib
 import importlib.resources
 import inspect
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -140,6 +141,9 @@ def load_hyperparams(path: str | Path, env_id: str) -> dict[str, Any]:
     return copy.deepcopy(dict(hp))
 
 
+_YAML11_MISSED_FLOAT = re.compile(r"[-+]?([0-9]+(\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+")
+
+
 def parse_overrides(items: list[str] | None) -> dict[str, Any]:
     """``["learning_starts:100", "policy_kwargs:dict(net_arch=[16])"]`` -> a dict (values as YAML)."""
     out: dict[str, Any] = {}
@@ -154,6 +158,8 @@ def parse_overrides(items: list[str] | None) -> dict[str, Any]:
             out[key] = yaml.safe_load(value) if value.strip() else None
         except yaml.YAMLError:
             out[key] = value
+        if isinstance(out[key], str) and _YAML11_MISSED_FLOAT.fullmatch(out[key].strip()):
+            out[key] = float(out[key])  # YAML 1.1 reads "1e-4" (no dot) as a string
     return out
 
 
