@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from agents import baseline_cmd, compare, evaluate, simulate_cmd, train
+from agents import baseline_cmd, compare, evaluate, report, simulate_cmd, sweep, train
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -15,6 +15,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_parser(sub)
     evaluate.add_parser(sub)
     compare.add_parser(sub)
+    sweep.add_parser(sub)
+    report.add_parser(sub)
     return parser
 
 

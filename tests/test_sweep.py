@@ -1,0 +1,173 @@
+"""``flexcapture sweep`` on a local Ray runtime and ``flexcapture report`` on the result.
+
+Fast by construction (as tests/test_agents.py): tiny PPO networks, a few hundred steps, episodes
+capped at ``CAP`` steps, one evaluation episode per check and two report episodes. Ray is started
+once for the module, on the loopback interface, and shut down at the end. Every trial runs
+``flexcapture train`` as a child process of its Ray worker (see agents/sweep.py).
+"""
+from __future__ import annotations
+
+import json
+import os
+import signal
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("ray.tune", reason='Ray Tune is not installed (pip install -e ".[scale]")')
+pytest.importorskip("rliable", reason='rliable is not installed (pip install -e ".[scale]")')
+
+from ray import tune
+
+from agents import sweep as sweepmod
+from agents.cli import main
+from agents.evaluate import METRICS
+
+ENV = "FlexCapture-v0"
+CAP = 50  # steps per episode (a full episode is ~600)
+PPO_TINY = ["n_steps:100", "batch_size:50", "n_epochs:2",
+            "policy_kwargs:dict(net_arch=dict(pi=[16], vf=[16]), log_std_init=-2.0)"]
+CHECKPOINT_FREQ = 100
+
+
+def sweep_args(out: Path, steps: int, *extra: str) -> list[str]:
+    return ["sweep", "--algo", "ppo", "--env", ENV, "--hyperparams", "configs/agents/ppo.yaml", "--seeds", "2",
+            "--timesteps", str(steps), "--out", str(out), "--n-envs", "1", "--eval-freq", "150",
+            "--eval-episodes", "1", "--checkpoint-freq", str(CHECKPOINT_FREQ), "--max-episode-steps", str(CAP),
+            "--params", *PPO_TINY, *extra]
+
+
+def read_run(folder: str | Path) -> dict:
+    return json.loads((Path(folder) / "run.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def ray_runtime():
+    """A local Ray runtime (2 CPUs, loopback only, no dashboard) for the module's sweeps."""
+    import ray
+
+    sweepmod.init_ray(num_cpus=2)
+    nodes = ray.nodes()
+    assert all(n["NodeManagerAddress"] == sweepmod.LOOPBACK for n in nodes), nodes
+    yield ray
+    ray.shutdown()
+
+
+class InterruptAfterFirstTrial(tune.Callback):
+    """Ctrl-C of the sweep (SIGINT to the driver) as soon as the first trial has finished - once:
+    Tune's restore brings the run's callbacks back, so a marker file says it has fired."""
+
+    def __init__(self, marker: Path):
+        self.marker = marker
+
+    def on_trial_complete(self, iteration, trials, trial, **info):
+        if not self.marker.exists():
+            self.marker.write_text(sweepmod._trial_name(trial))
+            os.kill(os.getpid(), signal.SIGINT)
+
+
+def test_sweep_interrupt_resume_and_report(ray_runtime, tmp_path, capsys):
+    out = tmp_path / "ppo_sweep"
+    args = sweep_args(out, 300, "--grid", "learning_rate=1e-4,0.0003", "--max-failures", "1")
+    interrupt = InterruptAfterFirstTrial(tmp_path / "interrupted")
+    parsed = sweepmod_parse(args)
+    assert sweepmod.run_sweep(parsed, callbacks=[interrupt]) == 1  # interrupted: not all trials finished
+    assert "did not finish" in capsys.readouterr().out
+    sweep = json.loads((out / "sweep.json").read_text())
+    assert [v["name"] for v in sweep["variants"]] == ["learning_rate=1e-4", "learning_rate=0.0003"]
+    assert len(sweep["trials"]) == 4
+    done_first = [t for t in sweep["trials"] if (Path(t["out"]) / "run.json").is_file()
+                  and read_run(t["out"])["status"] == "finished"]
+    assert len(done_first) >= 1
+    before = {t["out"]: (Path(t["out"]) / "run.json").read_text() for t in done_first}
+
+    assert main(["sweep", "--resume", "--out", str(out)]) == 0
+    assert "all 4 trials finished" in capsys.readouterr().out
+    for t in sweep["trials"]:
+        run = read_run(t["out"])
+        assert run["status"] == "finished" and run["num_timesteps"] == 300 and run["seed"] == t["seed"]
+        lr = 1e-4 if t["variant"] == "learning_rate=1e-4" else 3e-4
+        assert run["overrides"]["learning_rate"] == pytest.approx(lr)
+    for folder, text in before.items():  # finished trials were not run again
+        assert (Path(folder) / "run.json").read_text() == text
+        assert len(read_run(folder)["sessions"]) == 1
+
+    assert main(["report", str(out), "--episodes", "2", "--seed", "1000", "--reps", "2000",
+                 "--no-progress-bar"]) == 0
+    rep = json.loads((out / "report" / "report.json").read_text())
+    assert (out / "report" / "report.md").is_file() and (out / "report" / "report_iqm.png").stat().st_size > 0
+    assert rep["same_episodes"] is True and set(rep["variants"]) == {v["name"] for v in sweep["variants"]}
+    base_eps = rep["per_episode"]["baseline"]
+    assert [e["seed"] for e in base_eps] == [1000, 1001]
+    for name, v in rep["variants"].items():
+        assert [r["seed"] for r in v["trials"]] == [0, 1]
+        for key, _, source, _, _ in METRICS:
+            m = v["metrics"][key]
+            # each seed's score is its mean over the report's episodes (recomputed from them)
+            for r, score in zip(v["trials"], m["per_seed"]):
+                eps = rep["per_episode"][f"{name}/seed{r['seed']}"]
+                vals = [float(e[source]) for e in eps if e.get(source) is not None]
+                if key != "success_rate" and len(vals) < len(eps):
+                    continue  # a metric undefined in some episode: left out of the mean (evaluate)
+                assert score == pytest.approx(np.mean(vals), rel=1e-12, abs=1e-15)
+            if any(x is None for x in m["per_seed"]):  # undefined in these short episodes: no statistics
+                assert m["iqm"] is None
+                continue
+            # the IQM of two seeds is their mean (a 25 % trim of 2 values removes none)
+            assert m["iqm"] == pytest.approx(np.mean(m["per_seed"]), rel=1e-12, abs=1e-15)
+            assert min(m["per_seed"]) - 1e-12 <= m["low"] <= m["iqm"] <= m["high"] <= max(m["per_seed"]) + 1e-12
+            assert 0.0 <= m["p_improvement"] <= 1.0
+            if all(e.get(source) is not None for e in base_eps):
+                assert m["baseline"] == pytest.approx(np.mean([float(e[source]) for e in base_eps]), rel=1e-12)
+            # P(improvement) over a seed-free baseline: the share of seeds that beat it (ties 1/2)
+            sign = -1.0 if m["lower_is_better"] else 1.0
+            wins = [1.0 if sign * s > sign * m["baseline"] else 0.5 if s == m["baseline"] else 0.0
+                    for s in m["per_seed"]]
+            assert m["p_improvement"] == pytest.approx(np.mean(wins), abs=1e-12)
+
+
+def sweepmod_parse(argv: list[str]):
+    from agents.cli import build_parser
+
+    return build_parser().parse_args(argv)
+
+
+class KillOnce(tune.Callback):
+    """SIGKILL the first trial's ``which`` process ("worker": its Ray worker, "train": its train
+    child) once it has reported a checkpoint."""
+
+    def __init__(self, which: str, out: Path):
+        self.which, self.out, self.killed_at = which, out, None
+        self.trial_dir: Path | None = None
+
+    def on_trial_result(self, iteration, trials, trial, result, **info):
+        if self.killed_at is not None or result.get("timesteps", 0) < 2 * CHECKPOINT_FREQ:
+            return
+        folder = self.out / "trials" / trial.config["variant"] / f"seed{trial.config['seed']}"
+        pids = json.loads((folder / sweepmod.WORKER_FILE).read_text())
+        os.kill(pids[f"{self.which}_pid"], signal.SIGKILL)
+        self.killed_at, self.trial_dir = int(result["timesteps"]), folder
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("which", ["train", "worker"])
+def test_killed_trial_is_retried_from_its_checkpoint(ray_runtime, tmp_path, which):
+    out = tmp_path / f"kill_{which}"
+    steps = 1500
+    kill = KillOnce(which, out)
+    assert sweepmod.run_sweep(sweepmod_parse(sweep_args(out, steps, "--max-failures", "2")), callbacks=[kill]) == 0
+    assert kill.killed_at is not None, "the trial finished before it could be killed"
+    run = read_run(kill.trial_dir)
+    assert run["status"] == "finished" and run["num_timesteps"] == steps
+    first, *later = run["sessions"]
+    assert later, "the killed trial was not retried"
+    # killed train: no clean exit (marked on resume); killed worker: its train got SIGTERM and
+    # saved a checkpoint on the way out
+    assert first["status"] == ("killed" if which == "train" else "interrupted")
+    # retried from its last checkpoint, not from step 0
+    assert later[0]["from_timesteps"] >= kill.killed_at
+    others = [t for t in json.loads((out / "sweep.json").read_text())["trials"] if Path(t["out"]) != kill.trial_dir]
+    for t in others:
+        assert read_run(t["out"])["status"] == "finished"
