@@ -27,7 +27,8 @@ from agents.evaluate import METRICS
 
 ENV = "FlexCapture-v0"
 CAP = 50  # steps per episode (a full episode is ~600)
-PPO_TINY = ["n_steps:100", "batch_size:50", "n_epochs:2",
+PPO_ROLLOUT_STEPS = 100
+PPO_TINY = [f"n_steps:{PPO_ROLLOUT_STEPS}", "batch_size:50", "n_epochs:2",
             "policy_kwargs:dict(net_arch=dict(pi=[16], vf=[16]), log_std_init=-2.0)"]
 CHECKPOINT_FREQ = 100
 
@@ -160,7 +161,8 @@ def test_killed_trial_is_retried_from_its_checkpoint(ray_runtime, tmp_path, whic
     assert sweepmod.run_sweep(sweepmod_parse(sweep_args(out, steps, "--max-failures", "2")), callbacks=[kill]) == 0
     assert kill.killed_at is not None, "the trial finished before it could be killed"
     run = read_run(kill.trial_dir)
-    assert run["status"] == "finished" and run["num_timesteps"] == steps
+    # PPO collects whole rollouts: a run stopped mid-rollout (SIGTERM) ends up to n_steps past the total
+    assert run["status"] == "finished" and steps <= run["num_timesteps"] < steps + PPO_ROLLOUT_STEPS
     first, *later = run["sessions"]
     assert later, "the killed trial was not retried"
     # killed train: no clean exit (marked on resume); killed worker: its train got SIGTERM and
