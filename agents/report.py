@@ -57,8 +57,10 @@ from agents.sweep import SWEEP_FILE, read_sweep
 from agents.train import RUN_FILE, read_run, set_torch_threads
 
 MODELS = {"best": "best_model.zip", "final": "final_model.zip"}
-#: bootstrap resamples (rliable's default is 50000; the seeds are few, so this is plenty)
-DEFAULT_REPS = 20_000
+#: bootstrap resamples. rliable's default is 50000 for many tasks; with one task and n seeds there
+#: are only C(2n-1, n) distinct resamples (126 for 5 seeds), and each resample costs a Python call
+#: (~0.1 ms; 20000 took minutes for 2 variants x 8 metrics x 3 statistics)
+DEFAULT_REPS = 5_000
 DEFAULT_SEED = 1000
 #: episodes per unit of work (progress bar granularity and --n-jobs load balance)
 CHUNK_EPISODES = 5

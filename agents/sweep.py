@@ -369,8 +369,9 @@ def _loopback_only() -> None:
 def init_ray(address: str | None = None, num_cpus: int | None = None, project_root: str | None = None) -> None:
     """Join ``address``, or start a local runtime bound to the loopback interface (no dashboard).
     The workers get this source tree first on their path (``agents.sweep`` must import there)."""
-    if not address:
-        _loopback_only()
+    host = (address or "").rsplit(":", 1)[0].removeprefix("ray://")
+    if not address or host in ("localhost", "::1") or host.startswith("127."):
+        _loopback_only()  # Ray would turn a loopback address into the machine's reachable one
     import ray
 
     root = project_root or str(Path(__file__).resolve().parent.parent)
@@ -379,7 +380,11 @@ def init_ray(address: str | None = None, num_cpus: int | None = None, project_ro
     if ray.is_initialized():
         return
     if address:
-        ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
+        try:
+            ray.init(address=address, runtime_env=runtime_env, log_to_driver=False)
+        except ConnectionError as err:
+            raise ValueError(f"--address {address}: cannot join the Ray cluster ({err}); is `ray start --head` "
+                             f"running there (ray status --address {address})?") from None
     else:
         ray.init(num_cpus=num_cpus, include_dashboard=False, _node_ip_address=LOOPBACK,
                  object_store_memory=LOCAL_OBJECT_STORE_BYTES, runtime_env=runtime_env, log_to_driver=False)
