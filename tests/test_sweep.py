@@ -173,3 +173,32 @@ def test_killed_trial_is_retried_from_its_checkpoint(ray_runtime, tmp_path, whic
     others = [t for t in json.loads((out / "sweep.json").read_text())["trials"] if Path(t["out"]) != kill.trial_dir]
     for t in others:
         assert read_run(t["out"])["status"] == "finished"
+
+
+# ------------------------------------------------------------------------------ no Ray needed
+def test_grid_parsing():
+    grid = sweepmod.parse_grid(["learning_rate=1e-4,0.0003", "env.reward_weights={a: 1, b: 2},{a: 3}"])
+    assert grid == [("learning_rate", ["1e-4", "0.0003"]), ("env.reward_weights", ["{a: 1, b: 2}", "{a: 3}"])]
+    points = sweepmod.grid_points(grid)
+    assert len(points) == 4 and points[0] == {"learning_rate": "1e-4", "env.reward_weights": "{a: 1, b: 2}"}
+    assert sweepmod.variant_name(points[0]) == "learning_rate=1e-4_reward_weights=-a-1-b-2"
+    assert sweepmod.grid_points([]) == [{}] and sweepmod.variant_name({}) == "default"
+    for bad, message in (("learning_rate", "expected KEY=V1,V2"), ("lr=1,,2", "empty value"),
+                         ("lr=[1,2", "unbalanced"), ("lr=1,1", "repeated value")):
+        with pytest.raises(ValueError, match=message):
+            sweepmod.parse_grid([bad])
+
+
+def test_sweep_refuses_bad_settings(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert main(sweep_args(out, 100, "--grid", "no_such_key=1,2")) == 2
+    assert "unknown hyperparameter" in capsys.readouterr().err and not out.exists()
+    assert main(["sweep", "--resume", "--out", str(out)]) == 2
+    assert "no sweep to resume" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("command", ["sweep", "report"])
+def test_help(command, capsys):
+    with pytest.raises(SystemExit) as exc:
+        main([command, "--help"])
+    assert exc.value.code == 0 and f"flexcapture {command}" in capsys.readouterr().out
