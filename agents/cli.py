@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from agents import baseline_cmd, compare, evaluate, simulate_cmd, train
+from agents import baseline_cmd, compare, evaluate, report, simulate_cmd, sweep, train
 from flexcapture_env import compile as kernels
 
 
@@ -20,6 +20,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description=kernels.__doc__.split("\n")[0])
     p.add_argument("--check", action="store_true", help="only list the kernels not compiled yet (exit 1 if any)")
     p.set_defaults(func=lambda a: kernels.main(["--check"] if a.check else []), compiles_itself=True)
+    sweep.add_parser(sub)
+    report.add_parser(sub)
     return parser
 
 
