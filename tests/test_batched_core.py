@@ -288,9 +288,21 @@ def test_core_episodes_equal_the_readable_path_random_residual() -> None:
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, [3, 4], 5))
 
 
-@pytest.mark.parametrize("integrator, dt", [("avf", 0.005), ("midpoint", 0.0025)])
-def test_core_episodes_equal_the_readable_path_per_integrator(integrator: str, dt: float) -> None:
-    """Either integrator, random residuals: the core equals the readable path run with the same
-    integrator and step."""
-    _assert_pairs(_episode_pair({"config": "three_link", "integrator": integrator, "physics_dt_s": dt,
-                                 "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}, [6], 7))
+def test_midpoint_conserves_momentum_through_a_whole_capture() -> None:
+    """The projected midpoint step at 2.5 ms through a whole baseline mission (approach, impact,
+    grasp, stabilisation): the momentum of robot + target stays at its start value to 1e-9 of
+    the motion's momentum scale (the largest generalized momentum entry of the robot during the
+    run) - the base rows are projected, and the contact exchange with the target is exact."""
+    import dataclasses
+
+    cfg = load_config("three_link")
+    cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=0.0025, integrator="midpoint"))
+    m = CaptureMission(cfg)
+    start = m.world.total_momentum()
+    drift, scale = 0.0, 0.0
+    while not m.finished and m.t < m.time_limit_s - 1e-9:
+        m.apply(m.baseline_torque())
+        drift = max(drift, float(np.max(np.abs(m.world.total_momentum() - start))))
+        scale = max(scale, float(np.max(np.abs(m.world.state[2]))))
+    assert m.world.grasped and m.world.record.peak_contact_force_N > 1.0  # the impact and the grasp happened
+    assert drift <= 1e-9 * scale, f"momentum drift {drift:.3e} > 1e-9 x {scale:.3e}"

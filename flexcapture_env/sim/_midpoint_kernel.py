@@ -25,13 +25,20 @@ step (a contact substep, Q = J(q0)^T F) changes them by exactly its impulse and 
 negative of what the target receives when its position is advanced with its new velocity
 (``_contact_kernel``), so the contact exchange is exact too. q_dot solves M(q) q_dot = p.
 
-Measured (issue 12 integrator study, FlexCapture-v0 zero residual, seeds 0..19, against the AVF
-at 0.5 ms): at 2.5 ms every episode metric within 0.70 % (the max base attitude deviation; the
-error of every second-order scheme at that step, accumulated in STABILISE where the loaded
-arm's ~10 Hz modes have h omega = 0.15), whole-episode momentum drift 1.7e-13 of its scale,
-0.48x the cost of one 10 ms AVF step per 10 ms control period. Not energy-exact: without
-damping it dissipates (three_link undamped, 60 s of random torques: up to -44 % of the peak
-energy); the AVF (``integrator="avf"``) is the energy-exact choice for undamped studies.
+Measured. The issue-12 integrator study (FlexCapture-v0 zero residual, seeds 0..19, against
+the AVF at 0.5 ms): at 2.5 ms every episode metric within 0.70 % (the max base attitude
+deviation - the error of every second-order scheme at that step, accumulated in STABILISE where
+the loaded arm's ~10 Hz modes have h omega = 0.15; the AVF at 5 ms: 1.006 %, at 10 ms 6.3 %);
+the iterated midpoint kept the energy within 4e-3 of its peak over 60 s of undamped free flight.
+Here: 4 steps of 2.5 ms cost 38 us against 67 us for the AVF's 2 steps of 5 ms (one
+three_link period, warm, same run); momentum drift over a whole baseline capture 1.1e-14 of the
+momentum scale against 1.5e-9 for the AVF at 5 ms (``tests/test_batched_core.py``).
+
+Open: the batched core and the readable path agree period by period with the same torques
+(open loop, to 1e-10), but in closed loop through an impact they drift apart to ~1e-7 of a
+torque (the AVF: ~1e-12) - a sensitivity of this step near contact to the last bits of its
+inputs, not a tolerance effect (unchanged with a Newton tolerance of 1e-14). Until it is
+understood the AVF stays the default.
 """
 from __future__ import annotations
 
