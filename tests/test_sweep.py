@@ -165,9 +165,11 @@ def test_killed_trial_is_retried_from_its_checkpoint(ray_runtime, tmp_path, whic
     assert run["status"] == "finished" and steps <= run["num_timesteps"] < steps + PPO_ROLLOUT_STEPS
     first, *later = run["sessions"]
     assert later, "the killed trial was not retried"
-    # killed train: no clean exit (marked on resume); killed worker: its train got SIGTERM and
-    # saved a checkpoint on the way out
-    assert first["status"] == ("killed" if which == "train" else "interrupted")
+    # killed train: no clean exit (marked on resume). Killed worker: its train gets SIGTERM and
+    # saves a checkpoint on the way out ("interrupted") - unless Ray's raylet, which also kills a
+    # dead worker's child processes, gets there first ("killed"; seen once in a CI run); either
+    # way the retry below must start from a checkpoint at or after the kill
+    assert first["status"] in (("killed",) if which == "train" else ("interrupted", "killed"))
     # retried from its last checkpoint, not from step 0
     assert later[0]["from_timesteps"] >= kill.killed_at
     others = [t for t in json.loads((out / "sweep.json").read_text())["trials"] if Path(t["out"]) != kill.trial_dir]

@@ -26,7 +26,7 @@ import math
 import numpy as np
 from numba import njit
 
-from flexcapture_env.model._kernel import avf_step, dynamics
+from flexcapture_env.model._kernel import avf_run, dynamics
 from flexcapture_env.model._linalg import lu_factor, lu_solve
 from flexcapture_env.model.parameters import (
     F_PAYLOAD_INERTIA,
@@ -64,18 +64,12 @@ def _steps(fpar, ipar, D, free, q, qd, p, Q, h, n_steps, tol, max_iter, work, in
         p[:] = ps
         return True
     n = ipar[I_N_DOF]
-    q1 = np.empty(n)
-    p1 = np.empty(n)
-    qd1 = np.empty(n)
-    q1c = q.copy()
-    qd1c = np.zeros(n)
     qs, qds, ps = q.copy(), qd.copy(), p.copy()
-    for _ in range(n_steps):
-        if avf_step(fpar, ipar, D, qs, qds, ps, Q, h, free, q1c, qd1c, tol, max_iter, q1, p1, qd1, work) < 0:
-            return False
-        qs[:] = q1
-        qds[:] = qd1
-        ps[:] = p1
+    trace = np.empty((n_steps, n))
+    iterations = np.empty(n_steps, np.int64)
+    if avf_run(fpar, ipar, D, qs, qds, ps, Q, h, n_steps, free, tol, max_iter, trace, trace, iterations,
+               work) < n_steps:
+        return False
     q[:] = qs
     qd[:] = qds
     p[:] = ps
