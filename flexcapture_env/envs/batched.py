@@ -23,6 +23,7 @@ import numpy as np
 
 from flexcapture_env.compile import invalidate_stale_caches
 from flexcapture_env.config import Config
+from flexcapture_env.control.capture import SINGULAR_CONDITION
 from flexcapture_env.envs import _core_kernel as core
 from flexcapture_env.envs.capture_env import FAILURE_CODES, CaptureTask, EnvOptions
 from flexcapture_env.envs.randomization import EpisodeParameters
@@ -85,8 +86,6 @@ class BatchedCapture:
         s[core.S_CAP_DAMPING_X:core.S_CAP_DAMPING_Y + 1] = np.broadcast_to(control.capture_damping_Ns_m, 2)
         s[core.S_CAP_STIFFNESS_X:core.S_CAP_STIFFNESS_Y + 1] = np.broadcast_to(control.capture_stiffness_N_m, 2)
         s[core.S_NULL_DAMPING] = control.null_space_damping_1_s
-        from flexcapture_env.control.capture import SINGULAR_CONDITION
-
         s[core.S_SINGULAR] = SINGULAR_CONDITION
         s[core.S_IMPEDANCE] = float(mission_cfg.capture_controller != "computed_torque")
         s[core.S_RESIDUAL] = float(options.action_mode == "residual")

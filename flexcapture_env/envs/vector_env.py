@@ -35,6 +35,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from flexcapture_env.envs.batched import BatchedCapture
 from flexcapture_env.envs.capture_env import CaptureTask, EnvOptions, check_action
 from flexcapture_env.envs.observation import OBS_BOUND, finish
 from flexcapture_env.envs.rewards import INPUTS, TERMS, RewardFunction
@@ -144,8 +145,6 @@ class _BatchedShard(_Shard):
 
     def __init__(self, options: EnvOptions, n_robots: int, autoreset_mode: AutoresetMode,
                  max_episode_steps: int | None):
-        from flexcapture_env.envs.batched import BatchedCapture
-
         self.core = BatchedCapture(options, n_robots)
         self.tasks = self.core.tasks
         self.options = options
