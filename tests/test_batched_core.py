@@ -306,3 +306,12 @@ def test_midpoint_conserves_momentum_through_a_whole_capture() -> None:
         scale = max(scale, float(np.max(np.abs(m.world.state[2]))))
     assert m.world.grasped and m.world.record.peak_contact_force_N > 1.0  # the impact and the grasp happened
     assert drift <= 1e-9 * scale, f"momentum drift {drift:.3e} > 1e-9 x {scale:.3e}"
+
+
+def test_core_equals_the_readable_path_over_20_seeded_episodes() -> None:
+    """Issue 12, acceptance 2: FlexCapture-v0's options, zero residual, seeds 0..19 (20 robots
+    in one core): every step's raw observation and reward inputs and the end metrics equal the
+    readable path's to 1e-10 (the acceptance asks 1e-9)."""
+    from flexcapture_env.registration import ENV_KWARGS
+
+    _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, list(range(20)), None))
