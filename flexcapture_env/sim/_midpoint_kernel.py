@@ -113,16 +113,26 @@ def _midpoint_solve(fpar, ipar, D, q0, p0, v, acc, Q, h, free, fi, q1, p1, M, Cm
             break
     if iterations < 0:
         return -1
-    # p1 = 2 M(qm) vm - p0 with the last iteration's M (its midpoint is off by the last correction,
-    # <= tol), then the base projection
+    # p1 from the force form p0 + h (dT/dq - dV/dq + Q)(qm) - D (q1 - q0) at the final midpoint
+    # (equal to 2 M(qm) vm - p0 at R = 0). The chord form put the round-off of q1 (~eps |q|) into
+    # p as 2 M eps |q| / h - 6e-12 in the rates per contact substep of 50 us - which the contact
+    # and the controllers amplified to ~1e-7 (issue 12 investigation, branch h12-investigate).
+    # Then the base projection.
     for i in range(n):
         vm[i] = (q1[i] - q0[i]) / h
         p1[i] = p0[i]
+    for i in range(n):
+        qm[i] = 0.5 * (q0[i] + q1[i])
+    M[:, :] = 0.0
+    dTdq[:] = 0.0
+    fel[:] = 0.0
+    _chain(fpar, ipar, qm, vm, M, c, dTdq, mom, _WANT_M | _WANT_DTDQ, ee, noC)
+    elastic(fpar, ipar, qm, fel, noC, False, geometric)
     for a in range(nf):
         i = fi[a]
-        s = -p0[i]
+        s = p0[i] + h * (dTdq[i] - fel[i] + Q[i])
         for j in range(n):
-            s += 2.0 * M[i, j] * vm[j]
+            s -= D[i, j] * (q1[j] - q0[j])
         p1[i] = s
     if free[0] and free[1] and free[2]:
         L0 = p0[2] + q0[0] * p0[1] - q0[1] * p0[0]
