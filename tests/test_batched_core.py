@@ -288,6 +288,15 @@ def test_core_episodes_equal_the_readable_path_random_residual() -> None:
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, [3, 4], 5))
 
 
+@pytest.mark.parametrize("residual_seed", [None, 7])
+def test_core_episodes_equal_the_readable_path_with_the_midpoint(residual_seed) -> None:
+    """The projected midpoint step at 2.5 ms, zero and full-scale random residuals: the core
+    equals the readable path run with the same integrator and step (through the impacts)."""
+    _assert_pairs(_episode_pair({"config": "three_link", "integrator": "midpoint", "physics_dt_s": 0.0025,
+                                 "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}},
+                                [0, 1, 6], residual_seed))
+
+
 def test_midpoint_conserves_momentum_through_a_whole_capture() -> None:
     """The projected midpoint step at 2.5 ms through a whole baseline mission (approach, impact,
     grasp, stabilisation): the momentum of robot + target stays at its start value to 1e-9 of

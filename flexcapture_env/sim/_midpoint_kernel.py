@@ -4,7 +4,7 @@ The implicit midpoint rule on eq. 2 in (q, p), p = M(q) q_dot, with qm = (q0 + q
 chord rate vm = (q1 - q0)/h:
 
     R(q1) = 2 M(qm) vm - 2 p0 - h (dT/dq(qm, vm) - dV/dq(qm) + Q) + D (q1 - q0) = 0,
-    p1 = 2 M(qm) vm - p0,
+    p1 = p0 + h (dT/dq(qm, vm) - dV/dq(qm) + Q) - D (q1 - q0)    (= 2 M(qm) vm - p0 at R = 0),
 
 solved by Newton iterations to |dq| <= tol (``stepper.NEWTON_TOL``, at most ``max_iter``) with
 the AVF's Newton matrix 2M/h + D + h K_T/2 + (C - C^T) (``model._kernel.avf_step``) evaluated
@@ -30,15 +30,16 @@ the AVF at 0.5 ms): at 2.5 ms every episode metric within 0.70 % (the max base a
 deviation - the error of every second-order scheme at that step, accumulated in STABILISE where
 the loaded arm's ~10 Hz modes have h omega = 0.15; the AVF at 5 ms: 1.006 %, at 10 ms 6.3 %);
 the iterated midpoint kept the energy within 4e-3 of its peak over 60 s of undamped free flight.
-Here: 4 steps of 2.5 ms cost 38 us against 67 us for the AVF's 2 steps of 5 ms (one
+Here: 4 steps of 2.5 ms cost 39 us against 67 us for the AVF's 2 steps of 5 ms (one
 three_link period, warm, same run); momentum drift over a whole baseline capture 1.1e-14 of the
 momentum scale against 1.5e-9 for the AVF at 5 ms (``tests/test_batched_core.py``).
 
-Open: the batched core and the readable path agree period by period with the same torques
-(open loop, to 1e-10), but in closed loop through an impact they drift apart to ~1e-7 of a
-torque (the AVF: ~1e-12) - a sensitivity of this step near contact to the last bits of its
-inputs, not a tolerance effect (unchanged with a Newton tolerance of 1e-14). Until it is
-understood the AVF stays the default.
+p1 is taken in the force form, evaluated once more at the converged midpoint: the equivalent
+chord form 2 M vm - p0 divides the round-off of q1 by h, ~6e-12 in the rates per 50 us contact
+substep, which the impact and the controllers turned into ~1e-7 differences between the batched
+core and the readable path (a helper's diagnosis); with the force form they agree like the AVF
+(``tests/test_batched_core.py``). The AVF stays the default: the midpoint moves
+FlexCapture-v0's physics (and its README results) within the figures above.
 """
 from __future__ import annotations
 
@@ -114,19 +115,18 @@ def _midpoint_solve(fpar, ipar, D, q0, p0, v, acc, Q, h, free, fi, q1, p1, M, Cm
     if iterations < 0:
         return -1
     # p1 from the force form p0 + h (dT/dq - dV/dq + Q)(qm) - D (q1 - q0) at the final midpoint
-    # (equal to 2 M(qm) vm - p0 at R = 0). The chord form put the round-off of q1 (~eps |q|) into
-    # p as 2 M eps |q| / h - 6e-12 in the rates per contact substep of 50 us - which the contact
-    # and the controllers amplified to ~1e-7 (issue 12 investigation, branch h12-investigate).
-    # Then the base projection.
+    # (equal to 2 M(qm) vm - p0 where R = 0). The chord form 2 M vm - p0 puts the round-off of q1
+    # (~eps |q|) into p divided by h - 6e-12 in the rates per contact substep of 50 us - which the
+    # contact and the controllers amplified to ~1e-7 between two evaluation orders. Then the base
+    # projection.
     for i in range(n):
         vm[i] = (q1[i] - q0[i]) / h
         p1[i] = p0[i]
     for i in range(n):
         qm[i] = 0.5 * (q0[i] + q1[i])
-    M[:, :] = 0.0
     dTdq[:] = 0.0
     fel[:] = 0.0
-    _chain(fpar, ipar, qm, vm, M, c, dTdq, mom, _WANT_M | _WANT_DTDQ, ee, noC)
+    _chain(fpar, ipar, qm, vm, M, c, dTdq, mom, _WANT_DTDQ, ee, noC)
     elastic(fpar, ipar, qm, fel, noC, False, geometric)
     for a in range(nf):
         i = fi[a]
