@@ -671,9 +671,7 @@ class FlexCaptureEnv(gym.Env):
 
     def _step_compiled(self, a: np.ndarray):
         core = self._core
-        if not core.started[0] or core.ended()[0]:
-            raise RuntimeError("no episode is running (not reset yet, or it has ended): call reset() before step()")
-        core.step(a[None, :], self._active)
+        core.step(a[None, :], self._active)  # raises if no episode is running
         terms, total = self.reward_function.evaluate(core.reward_inputs)
         obs = self._scaled(core.raw[0])
         ended, truncated = bool(core.ended()[0]), bool(core.truncated()[0])

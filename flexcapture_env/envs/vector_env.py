@@ -51,21 +51,27 @@ class _Shard:
 
     def __init__(self, options: EnvOptions, n_robots: int, autoreset_mode: AutoresetMode,
                  max_episode_steps: int | None):
-        self.options = options
         first = CaptureTask(options)
-        self.tasks = [first] + [CaptureTask(options, first.config) for _ in range(n_robots - 1)]
-        for task in self.tasks[1:]:  # share the (stateless) controller model and the nominal plant
+        tasks = [first] + [CaptureTask(options, first.config) for _ in range(n_robots - 1)]
+        for task in tasks[1:]:  # share the (stateless) controller model and the nominal plant
             task.model = first.model
             task.factory = first.factory
-        self.k = n_robots
-        self.size = first.layout.size
-        self.n_joints = first.n_joints
+        self._bookkeeping(options, tasks, autoreset_mode, max_episode_steps)
+
+    def _bookkeeping(self, options: EnvOptions, tasks: list, autoreset_mode: AutoresetMode,
+                     max_episode_steps: int | None) -> None:
+        """The robots' tasks, generators, step counts and reset flags (every shard kind)."""
+        self.options = options
+        self.tasks = tasks
+        self.k = len(tasks)
+        self.size = tasks[0].layout.size
+        self.n_joints = tasks[0].n_joints
         self.noise = options.noise_std > 0.0
         self.autoreset_mode = autoreset_mode
         self.max_episode_steps = max_episode_steps
-        self.rngs: list[np.random.Generator | None] = [None] * n_robots
-        self.steps = np.zeros(n_robots, dtype=np.int64)
-        self.needs_reset = np.ones(n_robots, dtype=bool)
+        self.rngs: list[np.random.Generator | None] = [None] * self.k
+        self.steps = np.zeros(self.k, dtype=np.int64)
+        self.needs_reset = np.ones(self.k, dtype=bool)
 
     def _rng(self, j: int) -> np.random.Generator:
         if self.rngs[j] is None:
@@ -126,7 +132,13 @@ class _Shard:
                "t": np.array([t.mission.t for t in self.tasks]),
                "phase": np.array([int(t.mission.phase) for t in self.tasks]),
                "failure": [t.failure for t in self.tasks]}
-        ended = sorted(end_infos)
+        return self._autoreset(out)
+
+    def _autoreset(self, out: dict) -> dict:
+        """The robots whose episode ended in ``out``: reset now (SAME_STEP, their last raw
+        observation and noise kept as ``final_raw`` / ``final_noise``) or at their next step."""
+        ended = sorted(out["end_infos"])
+        raw, noise = out["raw"], out["noise"]
         if ended and self.autoreset_mode == AutoresetMode.SAME_STEP:
             out["final_raw"], out["final_noise"] = raw[ended].copy(), noise[ended].copy()
             for j in ended:
@@ -146,17 +158,7 @@ class _BatchedShard(_Shard):
     def __init__(self, options: EnvOptions, n_robots: int, autoreset_mode: AutoresetMode,
                  max_episode_steps: int | None):
         self.core = BatchedCapture(options, n_robots)
-        self.tasks = self.core.tasks
-        self.options = options
-        self.k = n_robots
-        self.size = self.core.layout.size
-        self.n_joints = self.core.n_joints
-        self.noise = options.noise_std > 0.0
-        self.autoreset_mode = autoreset_mode
-        self.max_episode_steps = max_episode_steps
-        self.rngs = [None] * n_robots
-        self.steps = np.zeros(n_robots, dtype=np.int64)
-        self.needs_reset = np.ones(n_robots, dtype=bool)
+        self._bookkeeping(options, self.core.tasks, autoreset_mode, max_episode_steps)
 
     def _reset_one(self, j: int, seed: int | None, options: dict | None, raw: np.ndarray, noise: np.ndarray) -> dict:
         if seed is not None:
@@ -191,22 +193,14 @@ class _BatchedShard(_Shard):
         if self.noise:
             for j in np.flatnonzero(active):
                 noise[j] = self.rngs[j].standard_normal(size)
-        reset_infos = {}
         for j in np.flatnonzero(~active):
-            reset_infos[j] = self._reset_one(j, None, None, raw[j], noise[j])
+            self._reset_one(j, None, None, raw[j], noise[j])
             tau_b[j] = core.tau_b[j]
         end_infos = {int(j): core.end_info(int(j)) for j in np.flatnonzero(terminated | truncated)}
         out = {"raw": raw, "noise": noise, "inputs": inputs, "tau_baseline": tau_b, "tau_applied": tau,
                "terminated": terminated, "truncated": truncated, "end_infos": end_infos,
                "t": core.t(), "phase": core.phase(), "failure": list(core.failures())}
-        done = sorted(end_infos)
-        if done and self.autoreset_mode == AutoresetMode.SAME_STEP:
-            out["final_raw"], out["final_noise"] = raw[done].copy(), noise[done].copy()
-            for j in done:
-                self._reset_one(j, None, None, raw[j], noise[j])
-        elif done:
-            self.needs_reset[done] = True
-        return out
+        return self._autoreset(out)
 
     def renderable(self) -> list:
         out = []
