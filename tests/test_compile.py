@@ -42,6 +42,19 @@ def test_kernel_modules_list_every_cached_kernel():
     assert set(kernels.NOT_IN_WARM_UP) <= set(found)
 
 
+def test_no_two_kernels_share_a_cache_entry():
+    """numba keys its on-disk cache on the Python function, not on the compile flags: two
+    dispatchers of one function (e.g. ``njit(parallel=True)(f)`` beside ``njit(f)``) would load
+    each other's machine code. Every cached kernel has its own index file."""
+    found = kernels.kernels()
+    index = {}
+    for name, dispatcher in found.items():
+        path = dispatcher._cache._cache_file._index_path
+        assert path not in index, f"{name} and {index[path]} share the cache index {path}"
+        index[path] = name
+    assert len(index) == len(found)
+
+
 def test_an_empty_cache_is_detected_without_compiling(tmp_path):
     """With an empty NUMBA_CACHE_DIR every kernel of the warm-up is reported cold, and checking
     compiles nothing (the cache stays empty)."""

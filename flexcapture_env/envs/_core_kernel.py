@@ -316,23 +316,48 @@ def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joint
     _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, raw)
 
 
-def _core_step(actions, active, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
-               inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients, ring,
-               gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
-    """Advance every robot with ``active[i]`` by one control period (module docstring); the
-    leading axis of every per-robot array is the robot."""
+@njit(cache=True)
+def _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v, inv_length, q, qd,
+           p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients, ring, gains, settings,
+           forces, contact, jac, piv, acc, reward_inputs, raw):
+    """Robot i of the batch (row i of every per-robot array) by one control period."""
+    robot_period(actions[i], plant_fpar[i], model_fpar[i], ipar, D[i], free, angle_row, joints, base, flex, tip_v,
+                 inv_length, q[i], qd[i], p[i], tgt[i], con, cap, ws[i], ms[i], tau_b[i], tau_applied[i],
+                 theta_hold[i], breaks[i], coefficients[i], ring[i], gains, settings, forces[i], contact[i],
+                 AVFWorkspace(jac[i], piv[i], acc[i]), reward_inputs[i], raw[i])
+
+
+# The serial and the threaded loop are two functions on purpose: numba keys its on-disk cache on
+# the Python function (module, name, line), not on the ``parallel`` flag, so two dispatchers of one
+# function share one cache entry and whichever compiled first is what both load - the threaded
+# core then ran serially from the cache (measured: CPU time / wall time 1.00 instead of 1.9).
+# ``tests/test_compile.py`` checks that no two cached kernels share a cache index.
+@njit(cache=True, parallel=True)
+def core_step_parallel(actions, active, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
+                       inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks,
+                       coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
+    """Advance every robot with ``active[i]`` by one control period (module docstring), the robots
+    over numba's threads; the leading axis of every per-robot array is the robot."""
     for i in prange(actions.shape[0]):
         if active[i]:
-            robot_period(actions[i], plant_fpar[i], model_fpar[i], ipar, D[i], free, angle_row, joints, base, flex,
-                         tip_v, inv_length, q[i], qd[i], p[i], tgt[i], con, cap, ws[i], ms[i], tau_b[i],
-                         tau_applied[i], theta_hold[i], breaks[i], coefficients[i], ring[i], gains, settings,
-                         forces[i], contact[i], AVFWorkspace(jac[i], piv[i], acc[i]), reward_inputs[i], raw[i])
+            _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
+                   inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients,
+                   ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw)
 
 
-#: the robots over the machine's cores (numba threads), for batches of PARALLEL_MIN_ROBOTS or more
-core_step_parallel = njit(cache=True, parallel=True)(_core_step)
-#: the robots one after the other in the calling thread (no thread start-up: the single env)
-core_step_serial = njit(cache=True)(_core_step)
+@njit(cache=True)
+def core_step_serial(actions, active, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
+                     inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks,
+                     coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
+    """``core_step_parallel`` one robot after the other in the calling thread (no thread team to
+    wake: the single env and small batches)."""
+    for i in range(actions.shape[0]):
+        if active[i]:
+            _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
+                   inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients,
+                   ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw)
+
+
 #: fewer robots than this step serially (a thread team's wake-up costs more than it saves)
 PARALLEL_MIN_ROBOTS = 8
 
