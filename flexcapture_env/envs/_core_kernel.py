@@ -318,13 +318,28 @@ def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joint
 
 @njit(cache=True)
 def _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v, inv_length, q, qd,
-           p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients, ring, gains, settings,
-           forces, contact, jac, piv, acc, reward_inputs, raw):
-    """Robot i of the batch (row i of every per-robot array) by one control period."""
+           p, tgt, con, cap, ws, ms, tau_b, last_tau_b, tau_applied, theta_hold, breaks, coefficients, ring, gains,
+           settings, forces, contact, jac, piv, acc, reward_inputs, raw):
+    """Robot i of the batch (row i of every per-robot array) by one control period; ``last_tau_b``
+    keeps the baseline torque the period applied (``tau_b`` becomes the next one)."""
+    last_tau_b[i, :] = tau_b[i]
     robot_period(actions[i], plant_fpar[i], model_fpar[i], ipar, D[i], free, angle_row, joints, base, flex, tip_v,
                  inv_length, q[i], qd[i], p[i], tgt[i], con, cap, ws[i], ms[i], tau_b[i], tau_applied[i],
                  theta_hold[i], breaks[i], coefficients[i], ring[i], gains, settings, forces[i], contact[i],
                  AVFWorkspace(jac[i], piv[i], acc[i]), reward_inputs[i], raw[i])
+
+
+#: ``core_step``'s status: an active robot has no running episode (never reset, or ended: M_ENDED
+#: is 1 from the allocation on); nothing was stepped
+NOT_RUNNING = -1
+
+
+@njit(cache=True)
+def _not_running(active, ms):
+    for i in range(active.shape[0]):
+        if active[i] and ms[i, M_ENDED] != 0.0:
+            return True
+    return False
 
 
 # The serial and the threaded loop are two functions on purpose: numba keys its on-disk cache on
@@ -334,28 +349,33 @@ def _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints,
 # ``tests/test_compile.py`` checks that no two cached kernels share a cache index.
 @njit(cache=True, parallel=True)
 def core_step_parallel(actions, active, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
-                       inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks,
-                       coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
+                       inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, last_tau_b, tau_applied, theta_hold,
+                       breaks, coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs,
+                       raw):
     """Advance every robot with ``active[i]`` by one control period (module docstring), the robots
     over numba's threads; the leading axis of every per-robot array is the robot."""
     for i in prange(actions.shape[0]):
         if active[i]:
             _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
-                   inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients,
-                   ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw)
+                   inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, last_tau_b, tau_applied, theta_hold, breaks,
+                   coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw)
+    return 0
 
 
 @njit(cache=True)
 def core_step_serial(actions, active, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
-                     inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks,
-                     coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
+                     inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, last_tau_b, tau_applied, theta_hold,
+                     breaks, coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw):
     """``core_step_parallel`` one robot after the other in the calling thread (no thread team to
     wake: the single env and small batches)."""
+    if _not_running(active, ms):
+        return NOT_RUNNING
     for i in range(actions.shape[0]):
         if active[i]:
             _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
-                   inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, tau_applied, theta_hold, breaks, coefficients,
-                   ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw)
+                   inv_length, q, qd, p, tgt, con, cap, ws, ms, tau_b, last_tau_b, tau_applied, theta_hold, breaks,
+                   coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs, raw)
+    return 0
 
 
 #: fewer robots than this step serially (a thread team's wake-up costs more than it saves)
@@ -365,7 +385,7 @@ PARALLEL_MIN_ROBOTS = 8
 def core_step(actions, active, *arrays):
     """``_core_step`` in the calling thread for few robots, over numba's threads for many."""
     step = core_step_parallel if actions.shape[0] >= PARALLEL_MIN_ROBOTS else core_step_serial
-    step(actions, active, *arrays)
+    return step(actions, active, *arrays)
 
 
 @njit(cache=True)

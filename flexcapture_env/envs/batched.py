@@ -121,6 +121,7 @@ class BatchedCapture:
         self.tgt = np.zeros((n, 5))
         self.ws = np.zeros((n, wk.N_WORLD))
         self.ms = np.zeros((n, core.N_MISSION))
+        self.ms[:, core.M_ENDED] = 1.0  # no episode before the first reset (the core refuses to step it)
         self.tau_b = np.zeros((n, nj))
         self.last_tau_b = np.zeros((n, nj))
         self.tau_applied = np.zeros((n, nj))
@@ -138,7 +139,6 @@ class BatchedCapture:
         self.reward_inputs = np.zeros((n, len(INPUTS)))
         self.raw = np.zeros((n, self.layout.size))
         self.params = [None] * n
-        self.started = np.zeros(n, dtype=bool)
 
     # ---------------------------------------------------------------- reset
     def reset_robot(self, i: int, rng: np.random.Generator, options: Mapping | None = None) -> None:
@@ -187,22 +187,22 @@ class BatchedCapture:
         if status != 0:
             raise RuntimeError(f"robot {i}: the baseline controller is singular at the start state")
         self.last_tau_b[i] = self.tau_b[i]
-        self.started[i] = True
 
     # ---------------------------------------------------------------- step
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
         """Advance the robots with ``active[i]`` by one control period with ``actions`` (N, n_joints)
         (validated); fills ``raw`` and ``reward_inputs`` for them."""
-        if not np.all(self.started[active]) or np.any(self.ms[active, core.M_ENDED] != 0.0):
-            raise RuntimeError("no episode is running for some robot (not reset yet, or it has ended): "
-                               "call reset() before step()")
-        self.last_tau_b[active] = self.tau_b[active]
-        core.core_step(np.ascontiguousarray(actions, dtype=float), active, self.plant_fpar, self.model_fpar,
-                       self.ipar, self.D, self.free, self.angle_row, self.joints, self.base, self.flex, self.tip_v,
-                       self.inv_length, self.q, self.qd, self.p, self.tgt, self.con, self.cap, self.ws, self.ms,
-                       self.tau_b, self.tau_applied, self.theta_hold, self.breaks, self.coefficients, self.ring,
-                       self.gains, self.settings, self.forces, self.contact, self.jac, self.piv, self.acc,
-                       self.reward_inputs, self.raw)
+        if self.breaks is None:  # no robot was ever reset
+            raise RuntimeError(NOT_RUNNING_MESSAGE)
+        status = core.core_step(actions if actions.dtype == np.float64 and actions.flags.c_contiguous
+                                else np.ascontiguousarray(actions, dtype=float), active, self.plant_fpar,
+                                self.model_fpar, self.ipar, self.D, self.free, self.angle_row, self.joints, self.base,
+                                self.flex, self.tip_v, self.inv_length, self.q, self.qd, self.p, self.tgt, self.con,
+                                self.cap, self.ws, self.ms, self.tau_b, self.last_tau_b, self.tau_applied,
+                                self.theta_hold, self.breaks, self.coefficients, self.ring, self.gains, self.settings,
+                                self.forces, self.contact, self.jac, self.piv, self.acc, self.reward_inputs, self.raw)
+        if status == core.NOT_RUNNING:
+            raise RuntimeError(NOT_RUNNING_MESSAGE)
 
     # ---------------------------------------------------------------- readouts
     def ended(self) -> np.ndarray:
@@ -217,6 +217,17 @@ class BatchedCapture:
     def phase(self) -> np.ndarray:
         return self.ms[:, core.M_PHASE].astype(np.int64)
 
+    # robot i's scalars, without the arrays (the single env reads these every step)
+    def ended_truncated(self, i: int) -> tuple[bool, bool]:
+        ms = self.ms[i]
+        return bool(ms[core.M_ENDED] != 0.0), bool(ms[core.M_TRUNCATED] != 0.0)
+
+    def time(self, i: int) -> float:
+        return float(self.ws[i, wk.W_T])
+
+    def phase_of(self, i: int) -> int:
+        return int(self.ms[i, core.M_PHASE])
+
     def failures(self) -> np.ndarray:
         """The failure code of every robot (object array of ``FAILURE_CODES`` entries or None)."""
         out = _FAILURE_BY_CODE[self.ws[:, wk.W_FAILURE].astype(np.int64)]
@@ -225,7 +236,10 @@ class BatchedCapture:
 
     def failure(self, i: int) -> str | None:
         """The failure code of robot i (``FAILURE_CODES``), None while none."""
-        return self.failures()[i]
+        code = int(self.ws[i, wk.W_FAILURE])
+        if code != wk.FAIL_NONE:
+            return _FAILURE_BY_CODE[code]
+        return FAILURE_CODES[-1] if self.ms[i, core.M_TRUNCATED] != 0.0 else None
 
     def failure_detail(self, i: int) -> str | None:
         """The readable path's message for robot i's failure."""
@@ -311,6 +325,8 @@ class BatchedCapture:
 
 #: failure code by the core's number (``W_FAILURE``: 0 none, then ``FAILURE_CODES`` from 1)
 _FAILURE_BY_CODE = np.array([None, *FAILURE_CODES[:-1]], dtype=object)
+NOT_RUNNING_MESSAGE = ("no episode is running for some robot (not reset yet, or it has ended): "
+                       "call reset() before step()")
 #: the residual-vibration metric averages the strain energy over the last second [s]
 VIBRATION_WINDOW_S = 1.0
 #: time comparisons of the mission (phase ends, time limit) tolerate this much round-off [s]

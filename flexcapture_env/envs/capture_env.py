@@ -439,7 +439,7 @@ def check_action(action, shape: tuple[int, ...]) -> np.ndarray:
     if arr.shape != shape:
         raise ValueError(f"action must have shape {shape}, got {arr.shape}")
     arr = arr.astype(np.float64, copy=False)
-    if not np.all(np.isfinite(arr)):
+    if not np.isfinite(arr).all():
         raise ValueError(f"action contains NaN or infinity: {arr}")
     return arr
 
@@ -637,7 +637,7 @@ class FlexCaptureEnv(gym.Env):
             core = self._core
             core.reset_robot(0, self.np_random, options)
             obs = self._scaled(core.raw[0])
-            info = {"t": 0.0, "phase": PHASE_NAMES[core.phase()[0]], "tau_baseline": core.tau_b[0].copy(),
+            info = {"t": 0.0, "phase": PHASE_NAMES[core.phase_of(0)], "tau_baseline": core.tau_b[0].copy(),
                     "episode_parameters": self.task.params.as_dict()}
         else:
             self.task.reset(self.np_random, options)
@@ -674,11 +674,10 @@ class FlexCaptureEnv(gym.Env):
         core.step(a[None, :], self._active)  # raises if no episode is running
         terms, total = self.reward_function.evaluate(core.reward_inputs)
         obs = self._scaled(core.raw[0])
-        ended, truncated = bool(core.ended()[0]), bool(core.truncated()[0])
-        failure = core.failure(0)
-        info = {"t": float(core.t()[0]), "phase": PHASE_NAMES[core.phase()[0]],
+        ended, truncated = core.ended_truncated(0)
+        info = {"t": core.time(0), "phase": PHASE_NAMES[core.phase_of(0)],
                 "tau_baseline": core.last_tau_b[0].copy(), "tau_applied": core.tau_applied[0].copy(),
-                "reward_terms": {k: float(v[0]) for k, v in terms.items()}, "failure": failure}
+                "reward_terms": {k: float(v[0]) for k, v in terms.items()}, "failure": core.failure(0)}
         if ended:
             info.update(core.end_info(0))
         if self.render_mode == "human":
