@@ -21,6 +21,9 @@ codes, reward terms, metrics, wall time; episodes split over ``--workers`` proce
 (``physics_dt_s``) over ``--episodes`` (10) randomised seeds, as the largest relative
 difference to 1 ms per metric - the measurement behind the registered step of each id.
 
+``--integrator-study`` (issue 12, acceptance 3): the zero-residual baseline's metrics with the
+default integrator and step against the AVF at 0.5 ms over ``--episodes`` (20) seeds.
+
 ``--soak ROBOT_STEPS`` (acceptance 6): the 256-robot vector env under full-scale random actions:
 NaN counts, episode ends and their resets, RSS over the run.
 
@@ -288,10 +291,13 @@ STEP_METRICS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad"
                 "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s")
 
 
-def _step_study_episode(args: tuple[str, float, int]) -> list[float]:
-    env_id, dt, seed = args
+def _step_study_episode(args: tuple) -> list[float]:
+    env_id, dt, seed, *integrator = args
     register_envs()
-    env = gym.make(f"flexcapture_env:{env_id}", physics_dt_s=dt)
+    kwargs = {"physics_dt_s": dt} if dt is not None else {}
+    if integrator:
+        kwargs["integrator"] = integrator[0]
+    env = gym.make(f"flexcapture_env:{env_id}", **kwargs)
     env.reset(seed=seed)
     zero = np.zeros(env.action_space.shape, dtype=np.float32)
     while True:
@@ -322,12 +328,45 @@ def physics_step(episodes: int, workers: int) -> None:
             print(f"  {1e3 * dt:5.0f} ms " + "".join(f"{100 * v:19.3f}%" for v in np.nanmax(rel, axis=0)))
 
 
+#: the fine reference of the integrator study: the AVF at 0.5 ms (issue 12, acceptance 3)
+FINE_INTEGRATOR, FINE_DT_S = "avf", 0.0005
+
+
+def integrator_study(episodes: int, workers: int) -> None:
+    """Issue 12, acceptance 3: the zero-residual baseline's episode metrics with FlexCapture-v0's
+    default integrator and step against the same seeded episodes with the AVF at 0.5 ms: the largest
+    relative difference over the seeds, per metric (the momentum check is
+    ``tests/test_batched_core.py::test_default_integrator_conserves_momentum_through_a_whole_capture``)."""
+    register_envs()
+    env = gym.make(f"flexcapture_env:{ENV_ID}")
+    default = (env.unwrapped.config.simulation.integrator, env.unwrapped.config.simulation.dt_s)
+    env.close()
+    results = {}
+    for label, integrator, dt in (("default", default[0], None), ("fine", FINE_INTEGRATOR, FINE_DT_S)):
+        jobs = [(ENV_ID, dt, s, integrator) for s in range(episodes)]
+        start = time.perf_counter()
+        with ProcessPoolExecutor(workers) as pool:
+            results[label] = np.array(list(pool.map(_step_study_episode, jobs, chunksize=1)))
+        print(f"  {label}: {integrator} at {1e3 * (dt or default[1]):g} ms, success "
+              f"{int(results[label][:, 0].sum())}/{episodes}, wall {time.perf_counter() - start:.1f} s")
+    ref, new = results["fine"], results["default"]
+    print(f"\n{ENV_ID}: zero residual, seeds 0..{episodes - 1}; default ({default[0]} at {1e3 * default[1]:g} ms) "
+          f"against {FINE_INTEGRATOR} at {1e3 * FINE_DT_S:g} ms: largest relative difference over the seeds")
+    print(f"  success: {'identical' if np.array_equal(ref[:, 0], new[:, 0]) else 'DIFFERENT'}")
+    rel = np.abs(new[:, 1:] - ref[:, 1:]) / np.maximum(np.abs(ref[:, 1:]), 1e-300)
+    for k, v, med in zip(STEP_METRICS[1:], np.nanmax(rel, axis=0), np.nanmedian(rel, axis=0)):
+        print(f"  {k:28s} max {100 * v:7.3f} %   median {100 * med:7.3f} %")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--success-rate", action="store_true", help="run the success-rate study instead")
     parser.add_argument("--physics-step", action="store_true",
                         help="compare the zero-residual metrics at physics steps 1-10 ms instead")
-    parser.add_argument("--episodes", type=int, default=None, help="100 (success rate) / 10 (physics step)")
+    parser.add_argument("--integrator-study", action="store_true",
+                        help="the default integrator's baseline metrics against the AVF at 0.5 ms instead")
+    parser.add_argument("--episodes", type=int, default=None,
+                        help="100 (success rate) / 10 (physics step) / 20 (integrator study)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="shorter throughput runs")
     parser.add_argument("--soak", type=int, default=None, metavar="ROBOT_STEPS",
@@ -337,6 +376,8 @@ def main() -> None:
         success_rate(args.episodes or 100, args.workers)
     elif args.physics_step:
         physics_step(args.episodes or 10, args.workers)
+    elif args.integrator_study:
+        integrator_study(args.episodes or 20, args.workers)
     elif args.soak:
         soak(args.soak)
     else:

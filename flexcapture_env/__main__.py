@@ -25,23 +25,26 @@ COMMANDS = (
 )
 
 
-def env_rows() -> list[tuple[str, str, float, float, int]]:
-    """(id, config, control period [s], physics step [s], max_episode_steps) of each registered id."""
+def env_rows() -> list[tuple[str, str, float, float, str, int]]:
+    """(id, config, control period [s], physics step [s], integrator, max_episode_steps) of each
+    registered id."""
     rows = []
     for env_id, config in ENV_CONFIGS.items():
         cfg = load_config(config)
         own = ENV_KWARGS[env_id].get("config_defaults", {}).get(config, {})
         dt = own.get("physics_dt_s", cfg.simulation.dt_s)
-        rows.append((env_id, config, cfg.mission.control_period_s, dt, gym.spec(env_id).max_episode_steps))
+        integrator = own.get("integrator", cfg.simulation.integrator)
+        rows.append((env_id, config, cfg.mission.control_period_s, dt, integrator,
+                     gym.spec(env_id).max_episode_steps))
     return rows
 
 
 def summary() -> str:
     lines = [f"flexcapture_env {flexcapture_env.__version__}: {TAGLINE}", "",
              'Gymnasium ids (gym.make("flexcapture_env:<id>"), every option a kwarg):']
-    for env_id, config, period, dt, steps in env_rows():
+    for env_id, config, period, dt, integrator, steps in env_rows():
         lines.append(f"  {env_id:<20} config {config:<12} control period {period * 1e3:g} ms, physics step "
-                     f"{dt * 1e3:g} ms, max_episode_steps {steps}")
+                     f"{dt * 1e3:g} ms ({integrator}), max_episode_steps {steps}")
     cold = kernels.cold_kernels()
     lines += ["", "numba kernels: " + (f"{len(cold)} not compiled yet (about a minute on first use)" if cold
                                        else "compiled and cached"), "", "Commands:"]

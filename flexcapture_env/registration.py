@@ -4,16 +4,21 @@ Gymnasium 1.x has no plugin entry points: ``flexcapture_env/__init__.py`` calls
 :func:`register_envs`, so ``gym.make("flexcapture_env:FlexCapture-v0")`` works in a fresh
 interpreter (the ``module:`` prefix imports the package first).
 
-* ``FlexCapture-v0``: config ``three_link`` (10 ms control period), physics step 5 ms instead
-  of the config's 1 ms reference: the AVF integrator is energy-stable at any step and the
-  contact is substepped by ``contact.substep_s`` whatever the step, so only the free flight
-  sees the step. Zero-residual baseline over 10 randomised seeds, 5 ms against 1 ms
-  (``python benchmarks/bench_env.py --physics-step``): peak impact force within 0.01 %, max base
-  attitude deviation 1.0 %, base drift 0.4 %, control effort 0.7 %, capture time 0.1 %; the
-  strain energy left after the capture (~3e-8 J) 11 %. At 10 ms the attitude is 6 % off, so 5 ms.
-  Over seeds 0..99 one episode ends differently: seed 46 meets the capture condition only
-  marginally, grasps at 1 ms and times out at 5 ms (same impact, 3.98 N); the zero-residual
-  success rate is 99 % (``benchmarks/bench_env.py --success-rate``).
+* ``FlexCapture-v0``: config ``three_link`` (10 ms control period), physics by the projected
+  implicit midpoint rule (``integrator="midpoint"``, ``sim._midpoint_kernel``) at 2.5 ms instead
+  of the config's AVF at 1 ms: the midpoint is A-stable and conserves linear and angular momentum
+  to round-off through the contact, and the contact is substepped by ``contact.substep_s``
+  whatever the step, so only the free flight sees the step. Zero-residual baseline, seeds 0..19,
+  against the AVF at 0.5 ms (``python benchmarks/bench_env.py --integrator-study``): the same
+  successes, peak impact force within 0.010 %, capture time 0.034 %, max base attitude deviation
+  0.70 % (the error of a second-order step, accumulated while the loaded arm's ~10 Hz modes ring
+  in STABILISE), base drift 0.10 %, control effort 0.14 %; the strain energy left after the
+  capture (~3e-8 J) 3.1 %. The AVF at 5 ms (this id's step until 2026-12-16): attitude 1.0 %,
+  momentum drift 1.5e-9 of its scale; at 10 ms 6 %. The midpoint's 4 steps of 2.5 ms cost less
+  per period than the AVF's 2 of 5 ms (the README's Speed section).
+  Over seeds 0..99 (AVF, 5 ms) one episode ends differently from 1 ms: seed 46 meets the capture
+  condition only marginally, grasps at 1 ms and times out at 5 ms (same impact, 3.98 N)
+  (``benchmarks/bench_env.py --success-rate`` gives the rate of the current default).
   Observation scales (``observation_scales``) of the base attitude 2e-3 rad and of its rate
   5e-3 rad/s instead of the shared 0.05 and 0.05 (which fit paper_2link's 0.14 rad swings): the
   zero-residual baseline's max attitude deviation over seeds 0..9 is 0.35 .. 2.5 mrad, its peak
@@ -50,7 +55,8 @@ ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2li
 #: config only (``config_defaults``), so a ``config=`` kwarg gets that config's step and scales
 ENV_KWARGS = {
     "FlexCapture-v0": {"config_defaults": {"three_link": {
-        "physics_dt_s": 0.005, "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}}},
+        "integrator": "midpoint", "physics_dt_s": 0.0025,
+        "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}}},
     "FlexCapturePaper-v0": {},
 }
 

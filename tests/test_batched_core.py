@@ -297,15 +297,21 @@ def test_core_episodes_equal_the_readable_path_with_the_midpoint(residual_seed) 
                                 [0, 1, 6], residual_seed))
 
 
-def test_midpoint_conserves_momentum_through_a_whole_capture() -> None:
-    """The projected midpoint step at 2.5 ms through a whole baseline mission (approach, impact,
-    grasp, stabilisation): the momentum of robot + target stays at its start value to 1e-9 of
-    the motion's momentum scale (the largest generalized momentum entry of the robot during the
-    run) - the base rows are projected, and the contact exchange with the target is exact."""
+def test_default_integrator_conserves_momentum_through_a_whole_capture() -> None:
+    """Issue 12, acceptance 3: FlexCapture-v0's default integrator and step (the projected
+    midpoint at 2.5 ms) through a whole baseline mission (approach, impact, grasp,
+    stabilisation): the momentum of robot + target stays at its start value to 1e-9 of the
+    motion's momentum scale (the largest generalized momentum entry of the robot during the run)
+    - the base rows are projected, and the contact exchange with the target is exact."""
     import dataclasses
 
+    from flexcapture_env.registration import ENV_KWARGS
+
+    own = ENV_KWARGS["FlexCapture-v0"]["config_defaults"]["three_link"]
+    assert (own["integrator"], own["physics_dt_s"]) == ("midpoint", 0.0025)
     cfg = load_config("three_link")
-    cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=0.0025, integrator="midpoint"))
+    cfg = dataclasses.replace(cfg, simulation=dataclasses.replace(cfg.simulation, dt_s=own["physics_dt_s"],
+                                                                  integrator=own["integrator"]))
     m = CaptureMission(cfg)
     start = m.world.total_momentum()
     drift, scale = 0.0, 0.0

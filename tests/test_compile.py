@@ -120,11 +120,11 @@ def test_python_m_flexcapture_env_lists_the_ids_and_commands():
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert out.startswith(f"flexcapture_env {flexcapture_env.__version__}:")
-    for env_id, config, period_ms, dt_ms in (("FlexCapture-v0", "three_link", 10, 5),
-                                             ("FlexCapturePaper-v0", "paper_2link", 2, 1)):
+    for env_id, config, period_ms, dt_ms, integrator in (("FlexCapture-v0", "three_link", 10, 2.5, "midpoint"),
+                                                         ("FlexCapturePaper-v0", "paper_2link", 2, 1, "avf")):
         steps = gym.spec(env_id).max_episode_steps
-        assert re.search(rf"^  {env_id} +config {config} +control period {period_ms} ms, physics step {dt_ms} ms, "
-                         rf"max_episode_steps {steps}$", out, flags=re.MULTILINE), out
+        assert re.search(rf"^  {env_id} +config {config} +control period {period_ms} ms, physics step {dt_ms} ms "
+                         rf"\({integrator}\), max_episode_steps {steps}$", out, flags=re.MULTILINE), out
     assert "flexcapture baseline " in out and "python -m flexcapture_env.compile" in out
     assert re.search(r"^numba kernels: (compiled and cached|\d+ not compiled yet)", out, flags=re.MULTILINE)
 

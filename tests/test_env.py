@@ -44,7 +44,8 @@ def test_registration_specs():
         assert spec.kwargs == {"config": config, **ENV_KWARGS[env_id]}
         assert spec.max_episode_steps == max(max_episode_steps_for(**{**spec.kwargs, "config": c})
                                              for c in ENV_CONFIGS.values())
-    assert gym.make("FlexCapture-v0").unwrapped.config.simulation.dt_s == 0.005
+    sim = gym.make("FlexCapture-v0").unwrapped.config.simulation
+    assert (sim.integrator, sim.dt_s) == ("midpoint", 0.0025)
     register_envs()  # idempotent
 
 
@@ -56,7 +57,7 @@ def _attitude_scale(env) -> float:
 @pytest.mark.parametrize("env_id", IDS)
 @pytest.mark.parametrize("config", ["paper_2link", "three_link"])
 def test_config_kwarg_takes_that_configs_step_and_scales(env_id, config):
-    """An id's own settings (FlexCapture-v0: 5 ms step, fitted attitude scales) apply to its own
+    """An id's own settings (FlexCapture-v0: the midpoint step of 2.5 ms, fitted attitude scales) apply to its own
     config only: ``config=`` another one runs with that config's step, period and scales."""
     env = make(env_id, config=config)
     own = load_config(config)
@@ -225,10 +226,10 @@ def test_zero_residual_equals_the_baseline_mission():
     u = env.unwrapped
     p = u.episode_parameters
     nominal = load_config("three_link")
-    # the registered physics step
-    nominal = dataclasses.replace(
-        nominal, simulation=dataclasses.replace(nominal.simulation, dt_s=u.config.simulation.dt_s))
-    assert nominal.simulation.dt_s == 0.005
+    # the registered integrator and physics step
+    nominal = dataclasses.replace(nominal, simulation=dataclasses.replace(
+        nominal.simulation, dt_s=u.config.simulation.dt_s, integrator=u.config.simulation.integrator))
+    assert (nominal.simulation.integrator, nominal.simulation.dt_s) == ("midpoint", 0.0025)
     # the same episode, built independently from the public API
     target_cfg = dataclasses.replace(nominal.target, mass_kg=nominal.target.mass_kg * p.target_mass_scale,
                                      inertia_kgm2=nominal.target.inertia_kgm2 * p.target_mass_scale)

@@ -540,9 +540,10 @@ class FlexCaptureEnv(gym.Env):
     * ``config``: shipped config name, YAML path, dict or ``Config`` (default ``"three_link"``);
     * ``control_frequency_hz``, ``physics_dt_s``: override ``mission.control_period_s`` (as
       1 / f) and ``simulation.dt_s`` (None: the config's); the period must be a multiple of
-      the step. ``FlexCapture-v0`` is registered with ``physics_dt_s=0.005`` for ``three_link``
-      (two physics steps per control period; ``flexcapture_env.registration`` gives its
-      accuracy against the config's 1 ms), ``FlexCapturePaper-v0`` with the config's 1 ms;
+      the step. ``FlexCapture-v0`` is registered with ``integrator="midpoint"`` and
+      ``physics_dt_s=0.0025`` for ``three_link`` (four physics steps per control period;
+      ``flexcapture_env.registration`` gives its accuracy against the AVF at 0.5 ms),
+      ``FlexCapturePaper-v0`` with the config's AVF at 1 ms;
     * ``action_mode``, ``residual_scale``: above; ``reward_weights``: dict of term -> weight;
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
@@ -553,7 +554,8 @@ class FlexCaptureEnv(gym.Env):
       bending drawn magnified), ``render_size`` ((640, 480) pixels): ``rendering``;
     * ``config_defaults``: {config name: {option: value}}, values of the options above for that
       config where they are not passed. The registered ids keep their settings here
-      (``FlexCapture-v0``: ``{"three_link": {"physics_dt_s": 0.005, "observation_scales": ...}}``),
+      (``FlexCapture-v0``: ``{"three_link": {"integrator": "midpoint", "physics_dt_s": 0.0025,
+      "observation_scales": ...}}``),
       so ``gym.make("flexcapture_env:FlexCapture-v0", config="paper_2link")`` runs paper_2link
       with its own step and scales, and an explicit ``physics_dt_s`` (even None: the config's)
       wins over them;
@@ -562,15 +564,20 @@ class FlexCaptureEnv(gym.Env):
     * ``engine``: ``"compiled"`` (default) steps the episode in the batched compiled core
       (``envs.batched``: one compiled call per control period, this env is N = 1 of it);
       ``"reference"`` in the readable per-robot path (``CaptureTask`` over ``CaptureMission``),
-      which the core is tested against (same observations, rewards and metrics to 1e-10 with the
-      AVF). With the compiled engine ``env.unwrapped.mission`` is synced from the core when read
+      which the core is tested against (same observations, rewards and metrics to 1e-10 with
+      either integrator). With the compiled engine ``env.unwrapped.mission`` is synced from the core when read
       (world state, phase, contact record; not the per-step ``history``).
 
     An unknown kwarg raises ``TypeError`` naming the valid ones; invalid values ``ValueError``.
 
     ## Version history
     * v0 (this version): the paper's static target; ``engine`` (compiled core by default) since
-      the batched core (the same episodes as before, to 1e-10).
+      the batched core (the same episodes as before, to 1e-10). Since 2026-12-16 (before any
+      release) ``FlexCapture-v0`` steps its physics with the projected midpoint rule at 2.5 ms
+      instead of the AVF at 5 ms: momentum exact (1e-14 of its scale against 1.5e-9) and the
+      baseline's metrics within 0.7 % of the AVF at 0.5 ms (the AVF at 5 ms: 1.0 %), at less
+      cost per period. Results made before reproduce with ``integrator="avf",
+      physics_dt_s=0.005``.
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}

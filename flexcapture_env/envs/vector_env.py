@@ -191,8 +191,9 @@ class _BatchedShard(_Shard):
         truncated = truncated_core | (active & (limit is not None) & (self.steps >= (limit or 0)))
         terminated = ended & ~truncated_core
         if self.noise:
+            rngs = self.rngs
             for j in np.flatnonzero(active):
-                noise[j] = self.rngs[j].standard_normal(size)
+                rngs[j].standard_normal(out=noise[j])  # the draws of standard_normal(size), in place
         for j in np.flatnonzero(~active):
             self._reset_one(j, None, None, raw[j], noise[j])
             tau_b[j] = core.tau_b[j]

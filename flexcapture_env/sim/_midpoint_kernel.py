@@ -26,20 +26,23 @@ negative of what the target receives when its position is advanced with its new 
 (``_contact_kernel``), so the contact exchange is exact too. q_dot solves M(q) q_dot = p.
 
 Measured. The issue-12 integrator study (FlexCapture-v0 zero residual, seeds 0..19, against
-the AVF at 0.5 ms): at 2.5 ms every episode metric within 0.70 % (the max base attitude
-deviation - the error of every second-order scheme at that step, accumulated in STABILISE where
+the AVF at 0.5 ms, ``benchmarks/bench_env.py --integrator-study``): at 2.5 ms the same successes
+and peak force, capture time, base drift and effort within 0.14 %, the max base attitude deviation
+within 0.70 % (the error of every second-order scheme at that step, accumulated in STABILISE where
 the loaded arm's ~10 Hz modes have h omega = 0.15; the AVF at 5 ms: 1.006 %, at 10 ms 6.3 %);
 the iterated midpoint kept the energy within 4e-3 of its peak over 60 s of undamped free flight.
+The strain energy left after the capture (~3e-8 J, a sensitive small number) is within 3.1 %.
 Here: 4 steps of 2.5 ms cost 39 us against 67 us for the AVF's 2 steps of 5 ms (one
 three_link period, warm, same run); momentum drift over a whole baseline capture 1.1e-14 of the
 momentum scale against 1.5e-9 for the AVF at 5 ms (``tests/test_batched_core.py``).
 
-p1 is taken in the force form, evaluated once more at the converged midpoint: the equivalent
-chord form 2 M vm - p0 divides the round-off of q1 by h, ~6e-12 in the rates per 50 us contact
-substep, which the impact and the controllers turned into ~1e-7 differences between the batched
-core and the readable path (a helper's diagnosis); with the force form they agree like the AVF
-(``tests/test_batched_core.py``). The AVF stays the default: the midpoint moves
-FlexCapture-v0's physics (and its README results) within the figures above.
+p1 is taken in the force form, with the forces of the last Newton evaluation (|dq| <= tol from
+the converged midpoint; evaluating them again there cost one more chain walk per step): the
+equivalent chord form 2 M vm - p0 divides the round-off of q1 by h, ~6e-12 in the rates per
+50 us contact substep, which the impact and the controllers turned into ~1e-7 differences
+between the batched core and the readable path (a helper's diagnosis); with the force form they
+agree like the AVF (``tests/test_batched_core.py``). This step at 2.5 ms is ``FlexCapture-v0``'s
+default (``registration``); the shipped configs keep the AVF.
 """
 from __future__ import annotations
 
@@ -114,26 +117,22 @@ def _midpoint_solve(fpar, ipar, D, q0, p0, v, acc, Q, h, free, fi, q1, p1, M, Cm
             break
     if iterations < 0:
         return -1
-    # p1 from the force form p0 + h (dT/dq - dV/dq + Q)(qm) - D (q1 - q0) at the final midpoint
-    # (equal to 2 M(qm) vm - p0 where R = 0). The chord form 2 M vm - p0 puts the round-off of q1
-    # (~eps |q|) into p divided by h - 6e-12 in the rates per contact substep of 50 us - which the
-    # contact and the controllers amplified to ~1e-7 between two evaluation orders. Then the base
-    # projection.
-    for i in range(n):
-        vm[i] = (q1[i] - q0[i]) / h
-        p1[i] = p0[i]
-    for i in range(n):
-        qm[i] = 0.5 * (q0[i] + q1[i])
-    dTdq[:] = 0.0
-    fel[:] = 0.0
-    _chain(fpar, ipar, qm, vm, M, c, dTdq, mom, _WANT_DTDQ, ee, noC)
-    elastic(fpar, ipar, qm, fel, noC, False, geometric)
+    # p1 from the force form p0 + h (dT/dq - dV/dq + Q)(qm) - D (q1 - q0), the forces those of the
+    # last Newton evaluation (at the midpoint before the final update, |dq| <= tol: a difference
+    # of O(h K tol) against the converged midpoint, well below the step's own error; evaluating
+    # them once more costs a chain walk per step). The chord form 2 M vm - p0 instead puts the
+    # round-off of q1 (~eps |q|) into p divided by h - 6e-12 in the rates per contact substep of
+    # 50 us - which the contact and the controllers amplified to ~1e-7 between two evaluation
+    # orders. Then the base projection.
     for a in range(nf):
         i = fi[a]
         s = p0[i] + h * (dTdq[i] - fel[i] + Q[i])
         for j in range(n):
             s -= D[i, j] * (q1[j] - q0[j])
         p1[i] = s
+    for i in range(n):
+        if not free[i]:
+            p1[i] = p0[i]
     if free[0] and free[1] and free[2]:
         L0 = p0[2] + q0[0] * p0[1] - q0[1] * p0[0]
         p1[0] = p0[0] + h * Q[0]
