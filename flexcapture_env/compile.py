@@ -52,6 +52,7 @@ KERNEL_MODULES = (
     "flexcapture_env.control._kernel",
     "flexcapture_env.control._laws_kernel",
     "flexcapture_env.envs._core_kernel",
+    "flexcapture_env.envs._observation_kernel",
     "flexcapture_env.envs.rewards",
 )
 #: modules whose module-level constants the kernels compile in (offsets, tolerances, quadrature)

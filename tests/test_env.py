@@ -627,3 +627,24 @@ def test_plain_constructor():
     assert env.metadata["render_fps"] == 500
     obs, r, term, trunc, info = env.step(np.zeros(2))
     assert info["phase"] == Phase.APPROACH.name
+
+
+@pytest.mark.parametrize("noise_std", [0.0, 0.01, 3.0])
+def test_compiled_observation_scaling_equals_the_layouts(noise_std):
+    """``envs._observation_kernel.scale_row`` (the single env's compiled step) equals the readable
+    ``ObservationLayout.scale`` bitwise, from the same generator state: ordinary rows, and rows
+    with NaN, +-inf and entries beyond the bound."""
+    from flexcapture_env.envs._observation_kernel import scale_row
+    from flexcapture_env.envs.observation import OBS_BOUND, ObservationLayout
+
+    layout = ObservationLayout.build(3, [1.0, 2.0, 0.5])
+    rows = np.random.default_rng(7).normal(0.0, 0.1, (50, layout.size))
+    rows[1, 4], rows[2, 0], rows[3, 7], rows[4, 2] = np.nan, np.inf, -np.inf, 1e9
+    noisy = layout.noisy.astype(float)
+    for k, raw in enumerate(rows):
+        readable = layout.scale(raw, noise_std, np.random.default_rng(k) if noise_std > 0 else None)
+        rng = np.random.default_rng(k)
+        noise = rng.standard_normal(raw.shape) if noise_std > 0 else raw
+        out = np.empty(layout.size, dtype=np.float32)
+        scale_row(raw, layout.inv_scale, noisy, noise_std, noise, OBS_BOUND, out)
+        assert out.tobytes() == readable.tobytes(), k

@@ -21,6 +21,7 @@ from gymnasium import spaces
 from flexcapture_env.config import Config, load_config
 from flexcapture_env.control.capture import SingularConfigurationError
 from flexcapture_env.control.model_error import estimated_model
+from flexcapture_env.envs._observation_kernel import scale_row
 from flexcapture_env.envs.observation import OBS_BOUND, ObservationLayout, resolve_scales
 from flexcapture_env.envs.randomization import (
     DEFAULT_LINK_STIFFNESS_SCALE_RANGE,
@@ -602,6 +603,7 @@ class FlexCaptureEnv(gym.Env):
                                               self.config.capture.max_contact_force_N,
                                               self.options.observation_scales)
         self._raw = np.zeros(self.layout.size)
+        self._noisy = self.layout.noisy.astype(float)
         self._reward_row = np.zeros((1, len(INPUTS)))
         self._active = np.ones(1, dtype=bool)
         self._renderer = None
@@ -693,7 +695,13 @@ class FlexCaptureEnv(gym.Env):
 
     def _scaled(self, raw: np.ndarray) -> np.ndarray:
         std = self.options.noise_std
-        return self.layout.scale(raw, std, self.np_random if std > 0 else None)
+        if self._core is None:  # the readable path: the layout's numpy law
+            return self.layout.scale(raw, std, self.np_random if std > 0 else None)
+        # its compiled twin (one call instead of ~10 small numpy operations), the same draw
+        noise = self.np_random.standard_normal(raw.shape) if std > 0 else raw
+        out = np.empty(raw.shape[0], dtype=np.float32)
+        scale_row(raw, self.layout.inv_scale, self._noisy, std, noise, OBS_BOUND, out)
+        return out
 
     def _observe(self) -> np.ndarray:
         self.task.raw_observation(self._raw)
