@@ -648,3 +648,73 @@ def test_compiled_observation_scaling_equals_the_layouts(noise_std):
         out = np.empty(layout.size, dtype=np.float32)
         scale_row(raw, layout.inv_scale, noisy, noise_std, noise, OBS_BOUND, out)
         assert out.tobytes() == readable.tobytes(), k
+
+
+# ------------------------------------------------------------------------------ a moving target (issue 13)
+def test_a_target_at_rest_draws_nothing_more():
+    """The target-motion draws (randomization items 5-6) take nothing from the generator at their
+    default of zero, so the static task's episodes and random streams are unchanged."""
+    from flexcapture_env.envs.randomization import RandomizationRanges, sample_parameters
+
+    cfg = load_config("three_link")
+    n = cfg.robot.n_links
+    drawn = np.random.default_rng(3)
+    params = sample_parameters(drawn, cfg, RandomizationRanges())
+    by_hand = np.random.default_rng(3)
+    by_hand.uniform(-1.0, 1.0, size=2), by_hand.uniform(), by_hand.uniform(size=n), by_hand.uniform(size=n)
+    assert drawn.bit_generator.state == by_hand.bit_generator.state
+    assert params.target_velocity_m_s == (0.0, 0.0) and params.target_spin_rate_rad_s == 0.0
+
+
+def test_target_motion_is_drawn_within_its_ranges_and_fixed_by_reset_options():
+    env = make("FlexCapture-v0", target_velocity_range_m_s=(0.002, 0.001), target_spin_rate_range_rad_s=(0.01, 0.02))
+    signs = set()
+    for seed in range(12):
+        _, info = env.reset(seed=seed)
+        p = info["episode_parameters"]
+        assert abs(p["target_velocity_m_s"][0]) <= 0.002 and abs(p["target_velocity_m_s"][1]) <= 0.001
+        assert 0.01 <= abs(p["target_spin_rate_rad_s"]) <= 0.02
+        signs.add(np.sign(p["target_spin_rate_rad_s"]))
+        world = env.unwrapped.mission.world
+        assert world.target.velocity == pytest.approx([*p["target_velocity_m_s"], p["target_spin_rate_rad_s"]], abs=0)
+    assert signs == {-1.0, 1.0}
+    _, info = env.reset(seed=0, options={"target_velocity_m_s": (0.001, -0.0005), "target_spin_rate_rad_s": 0.015})
+    assert info["episode_parameters"]["target_velocity_m_s"] == (0.001, -0.0005)
+    assert env.unwrapped.mission.world.target.velocity.tolist() == [0.001, -0.0005, 0.015]
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"target_spin_rate_range_rad_s": (0.02, 0.01)}, "target_spin_rate_range_rad_s"),
+    ({"target_spin_rate_range_rad_s": (-0.01, 0.01)}, "target_spin_rate_range_rad_s"),
+    ({"target_spin_rate_range_rad_s": 0.01}, "target_spin_rate_range_rad_s"),
+    ({"target_velocity_range_m_s": -0.001}, "target_velocity_range_m_s"),
+    ({"target_velocity_range_m_s": (0.001, 0.002, 0.003)}, "target_velocity_range_m_s"),
+])
+def test_bad_target_motion_ranges_say_what_is_wrong(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make("FlexCapture-v0", **kwargs)
+
+
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_system_momentum_is_kept_through_a_tumbling_capture(engine):
+    """Issue 13, acceptance 1: a drifting, spinning target (slow enough for the static planner to
+    catch it), the zero-residual baseline through approach, impact, grasp and stabilisation:
+    ``system_momentum()`` of robot + target stays at its reset value to 1e-9 of the momentum
+    scale (the largest of the robot's generalized momenta and the target's momentum), with the
+    default integrator, in the compiled core and on the readable path."""
+    env = make("FlexCapture-v0", engine=engine)
+    env.reset(seed=0, options={"target_velocity_m_s": (0.0005, -0.0003), "target_spin_rate_rad_s": 0.005})
+    u = env.unwrapped
+    start = u.system_momentum()
+    drift, scale = 0.0, float(np.max(np.abs(u.mission.world.target.momentum())))
+    grasped = False
+    while True:
+        _, _, terminated, truncated, info = env.step(zeros(env))
+        world = u.mission.world
+        drift = max(drift, float(np.max(np.abs(u.system_momentum() - start))))
+        scale = max(scale, float(np.max(np.abs(world.state[2]))))
+        grasped = grasped or bool(world.grasped)
+        if terminated or truncated:
+            break
+    assert grasped and info["peak_impact_force_N"] > 1.0, info  # the impact and the grasp happened
+    assert drift <= 1e-9 * scale, f"momentum drift {drift:.3e} > 1e-9 x {scale:.3e}"

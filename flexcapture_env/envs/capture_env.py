@@ -27,6 +27,8 @@ from flexcapture_env.envs.randomization import (
     DEFAULT_LINK_STIFFNESS_SCALE_RANGE,
     DEFAULT_TARGET_MASS_SCALE_RANGE,
     DEFAULT_TARGET_POSITION_RANGE_M,
+    DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S,
+    DEFAULT_TARGET_VELOCITY_RANGE_M_S,
     DEFAULT_TIP_MASS_SCALE_RANGE,
     EpisodeParameters,
     MissionFactory,
@@ -58,6 +60,7 @@ METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad",
                "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s",
                "duration_s", "impulse_Ns")
 RESET_OPTION_KEYS = tuple(f.name for f in dataclasses.fields(EpisodeParameters))
+_SCALAR_RESET_OPTIONS = ("target_mass_scale", "target_spin_rate_rad_s")
 #: options that ``config_defaults`` cannot set (they choose the config, or are always given)
 _NOT_CONFIG_DEFAULTS = ("config", "config_defaults", "render_mode")
 #: the phase names by value (``mission.Phase``)
@@ -81,6 +84,8 @@ class EnvOptions:
     target_mass_scale_range: tuple = DEFAULT_TARGET_MASS_SCALE_RANGE
     link_stiffness_scale_range: tuple = DEFAULT_LINK_STIFFNESS_SCALE_RANGE
     tip_mass_scale_range: tuple = DEFAULT_TIP_MASS_SCALE_RANGE
+    target_velocity_range_m_s: object = DEFAULT_TARGET_VELOCITY_RANGE_M_S
+    target_spin_rate_range_rad_s: tuple = DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S
     obs_noise_std: float | None = None
     observation_scales: Mapping | None = None
     render_mode: str | None = None
@@ -171,7 +176,8 @@ class EnvOptions:
 
     def ranges(self) -> RandomizationRanges:
         return RandomizationRanges(self.target_position_range_m, self.target_mass_scale_range,
-                                   self.link_stiffness_scale_range, self.tip_mass_scale_range)
+                                   self.link_stiffness_scale_range, self.tip_mass_scale_range,
+                                   self.target_velocity_range_m_s, self.target_spin_rate_range_rad_s)
 
     @property
     def noise_std(self) -> float:
@@ -260,7 +266,7 @@ class CaptureTask:
             if unknown:
                 raise ValueError(f"reset options: unknown key(s) {unknown}; valid keys: {', '.join(RESET_OPTION_KEYS)}")
             base = dataclasses.asdict(EpisodeParameters.nominal(self.config))
-            base.update({k: (tuple(float(x) for x in np.ravel(v)) if k != "target_mass_scale" else float(v))
+            base.update({k: (float(v) if k in _SCALAR_RESET_OPTIONS else tuple(float(x) for x in np.ravel(v)))
                          for k, v in options.items()})
             self.params = EpisodeParameters(**base)
             self.mission = self.factory.build(self.params)
@@ -510,11 +516,14 @@ class FlexCaptureEnv(gym.Env):
 
     ## Starting state
     Base at the origin at rest, joints at ``robot.initial_joint_angles_rad``, links undeformed;
-    the target at rest with its handle drawn in a box around ``target.handle_position_m``; target
-    mass and the plant's link stiffness and tip masses (vs. the controller's model) drawn per
-    episode (``randomization``). ``randomize=False``: the config's nominal episode.
-    ``reset(options={...})`` sets episode parameters directly (keys: handle_position_m,
-    target_mass_scale, link_stiffness_scale, tip_mass_scale; missing ones nominal).
+    the target with its handle drawn in a box around ``target.handle_position_m``, at rest by
+    default or drifting and spinning (``target_velocity_range_m_s``, ``target_spin_rate_range_rad_s``;
+    it then moves freely until the hand meets it, and the grasp keeps the momentum of robot +
+    target: ``system_momentum()``); target mass and the plant's link stiffness and tip masses (vs.
+    the controller's model) drawn per episode (``randomization``). ``randomize=False``: the
+    config's nominal episode. ``reset(options={...})`` sets episode parameters directly (keys:
+    handle_position_m, target_mass_scale, link_stiffness_scale, tip_mass_scale,
+    target_velocity_m_s, target_spin_rate_rad_s; missing ones nominal, the target at rest).
 
     ## Episode end
     *terminated* when the mission is DONE (captured and stabilised, ``info["is_success"]``) or
@@ -548,7 +557,9 @@ class FlexCaptureEnv(gym.Env):
     * ``action_mode``, ``residual_scale``: above; ``reward_weights``: dict of term -> weight;
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
-      ``tip_mass_scale_range`` ((0.9, 1.1)): ``randomization``;
+      ``tip_mass_scale_range`` ((0.9, 1.1)), ``target_velocity_range_m_s`` (0: at rest; half-width
+      per axis of the target's velocity [m/s]), ``target_spin_rate_range_rad_s`` ((0, 0); (low,
+      high) of the spin rate's magnitude, random sign): ``randomization``;
     * ``obs_noise_std``, ``observation_scales`` (dict entry -> scale, also the references of
       the base costs of the reward): above;
     * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link
@@ -632,6 +643,16 @@ class FlexCaptureEnv(gym.Env):
     @property
     def episode_parameters(self) -> EpisodeParameters | None:
         return self.task.params
+
+    def system_momentum(self) -> np.ndarray:
+        """(p_x [kg m/s], p_y [kg m/s], L_z [kg m^2/s]) of robot + target (after the grasp: robot
+        with the grasped payload), about the inertial origin. Constant without actions' external
+        effects: the joint torques are internal, so it stays at its reset value through the
+        approach, the impact and the grasp (the integrator's momentum conservation)."""
+        mission = self.mission  # synced from the core
+        if mission is None:
+            raise RuntimeError("call reset() first")
+        return mission.world.total_momentum()
 
     def episode_metrics(self) -> dict:
         """The current episode's metrics so far (the end-of-episode info)."""

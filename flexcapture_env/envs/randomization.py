@@ -7,7 +7,16 @@ Each reset draws, from the env's ``np_random`` only and always in this order,
 2. the target mass scale: log-uniform in ``target_mass_scale_range``; the target's mass and
    inertia are both multiplied by it (the same body, denser or lighter);
 3. per link, the plant's Young's modulus scale: log-uniform in ``link_stiffness_scale_range``;
-4. per link, the plant's tip-mass scale: log-uniform in ``tip_mass_scale_range``.
+4. per link, the plant's tip-mass scale: log-uniform in ``tip_mass_scale_range``;
+5. the target's translational velocity (its centre of mass) [m/s]: uniform in the box
+   +-``target_velocity_range_m_s`` (per axis; a float or an (x, y) pair of half-widths), drawn
+   only when a half-width is positive;
+6. the target's spin rate [rad/s]: magnitude uniform in ``target_spin_rate_range_rad_s``
+   (low, high), sign +- with equal odds, drawn only when high > 0.
+
+Items 5-6 draw nothing at their default of zero (a target at rest), so the episodes of the
+default options, and their random streams, are those of the static task. The target then moves
+freely (no external force) until the hand meets it (``sim.capture``).
 
 Log-uniform, so a range like (0.8, 1.25) is symmetric about the nominal 1. Items 3-4 are the
 model error: the plant (the world) is built from the scaled robot config, while the controller's
@@ -40,6 +49,9 @@ DEFAULT_TARGET_POSITION_RANGE_M = 0.05
 DEFAULT_TARGET_MASS_SCALE_RANGE = (0.8, 1.25)
 DEFAULT_LINK_STIFFNESS_SCALE_RANGE = (0.9, 1.1)
 DEFAULT_TIP_MASS_SCALE_RANGE = (0.9, 1.1)
+#: a target at rest (the paper's task): no velocity, no spin
+DEFAULT_TARGET_VELOCITY_RANGE_M_S = 0.0
+DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S = (0.0, 0.0)
 
 
 def _scale_range(name: str, value) -> tuple[float, float]:
@@ -52,14 +64,26 @@ def _scale_range(name: str, value) -> tuple[float, float]:
     return lo, hi
 
 
-def _half_widths(value) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=float) if not isinstance(value, str) else np.array([np.nan])
+def _half_widths(value, name: str = "target_position_range_m", unit: str = "m") -> tuple[float, float]:
+    try:
+        arr = np.asarray(value, dtype=float) if not isinstance(value, str) else np.array([np.nan])
+    except (TypeError, ValueError):
+        arr = np.array([np.nan])
     if arr.ndim == 0:
         arr = np.array([float(arr), float(arr)])
     if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
-        raise ValueError(f"target_position_range_m must be a half-width >= 0 [m] or a pair (x, y) of them, "
-                         f"got {value!r}")
+        raise ValueError(f"{name} must be a half-width >= 0 [{unit}] or a pair (x, y) of them, got {value!r}")
     return float(arr[0]), float(arr[1])
+
+
+def _rate_range(name: str, value) -> tuple[float, float]:
+    try:
+        lo, hi = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (low, high) of rates >= 0 [rad/s], got {value!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
+        raise ValueError(f"{name} must satisfy 0 <= low <= high (finite) [rad/s], got {value!r}")
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -70,9 +94,15 @@ class RandomizationRanges:
     target_mass_scale_range: tuple[float, float] = DEFAULT_TARGET_MASS_SCALE_RANGE
     link_stiffness_scale_range: tuple[float, float] = DEFAULT_LINK_STIFFNESS_SCALE_RANGE
     tip_mass_scale_range: tuple[float, float] = DEFAULT_TIP_MASS_SCALE_RANGE
+    target_velocity_range_m_s: tuple[float, float] = (DEFAULT_TARGET_VELOCITY_RANGE_M_S,) * 2
+    target_spin_rate_range_rad_s: tuple[float, float] = DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S
 
     def __post_init__(self):
         object.__setattr__(self, "target_position_range_m", _half_widths(self.target_position_range_m))
+        object.__setattr__(self, "target_velocity_range_m_s",
+                           _half_widths(self.target_velocity_range_m_s, "target_velocity_range_m_s", "m/s"))
+        object.__setattr__(self, "target_spin_rate_range_rad_s",
+                           _rate_range("target_spin_rate_range_rad_s", self.target_spin_rate_range_rad_s))
         for name in ("target_mass_scale_range", "link_stiffness_scale_range", "tip_mass_scale_range"):
             object.__setattr__(self, name, _scale_range(name, getattr(self, name)))
 
@@ -85,6 +115,9 @@ class EpisodeParameters:
     target_mass_scale: float = 1.0
     link_stiffness_scale: tuple[float, ...] = ()
     tip_mass_scale: tuple[float, ...] = ()
+    #: the target's centre-of-mass velocity at reset [m/s] and its spin rate [rad/s]
+    target_velocity_m_s: tuple[float, float] = (0.0, 0.0)
+    target_spin_rate_rad_s: float = 0.0
 
     @classmethod
     def nominal(cls, config: Config) -> EpisodeParameters:
@@ -108,8 +141,16 @@ def sample_parameters(rng: np.random.Generator, config: Config, ranges: Randomiz
     mass = float(_log_uniform(rng, *ranges.target_mass_scale_range))
     stiffness = _log_uniform(rng, *ranges.link_stiffness_scale_range, size=n)
     tip = _log_uniform(rng, *ranges.tip_mass_scale_range, size=n)
+    velocity = (0.0, 0.0)
+    if max(ranges.target_velocity_range_m_s) > 0.0:
+        v = rng.uniform(-1.0, 1.0, size=2) * np.asarray(ranges.target_velocity_range_m_s)
+        velocity = (float(v[0]), float(v[1]))
+    spin = 0.0
+    lo, hi = ranges.target_spin_rate_range_rad_s
+    if hi > 0.0:
+        spin = float(rng.uniform(lo, hi)) * (1.0 if rng.uniform() < 0.5 else -1.0)
     return EpisodeParameters((float(handle[0]), float(handle[1])), mass, tuple(float(s) for s in stiffness),
-                             tuple(float(s) for s in tip))
+                             tuple(float(s) for s in tip), velocity, spin)
 
 
 def plant_robot_config(robot: RobotConfig, stiffness_scale: Sequence[float],
@@ -157,6 +198,8 @@ class MissionFactory:
         """The mission; ValueError from the planner when the handle is out of reach."""
         cfg = episode_config(self.config, params)
         target = TargetBody.at_rest(cfg.target, handle_position_m=params.handle_position_m)
+        vx, vy = params.target_velocity_m_s
+        target.velocity = np.array([float(vx), float(vy), float(params.target_spin_rate_rad_s)])
         return CaptureMission(cfg, target=target, plant=self.plant(params), model=self.model)
 
     def sample(self, rng: np.random.Generator, ranges: RandomizationRanges) -> tuple[EpisodeParameters, CaptureMission]:
