@@ -330,3 +330,16 @@ def test_core_equals_the_readable_path_over_20_seeded_episodes() -> None:
     from flexcapture_env.registration import ENV_KWARGS
 
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, list(range(20)), None))
+
+
+@pytest.mark.parametrize("residual_seed", [None, 5])
+def test_core_equals_the_readable_path_with_a_tumbling_target(residual_seed) -> None:
+    """Issue 13: a drifting, spinning target with its motion in the observation
+    (``observe_target_motion``), zero and full-scale random residuals: the core equals the
+    readable path (the target's attitude, handle velocity and spin rate entries included, before
+    and after the grasp) with the default integrator."""
+    from flexcapture_env.registration import ENV_KWARGS
+
+    _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"],
+                                 "target_velocity_range_m_s": 0.0005, "target_spin_rate_range_rad_s": (0.002, 0.008),
+                                 "observe_target_motion": True}, [0, 1, 2], residual_seed))

@@ -145,12 +145,17 @@ def test_time_limit_covers_the_mission(env_id):
 
 
 # ------------------------------------------------------------------------------ checkers
-@pytest.mark.parametrize("env_id", IDS)
-def test_env_checkers(env_id):
+#: a drifting, spinning target observed (issue 13)
+MOVING_TARGET = {"target_velocity_range_m_s": 0.001, "target_spin_rate_range_rad_s": (0.005, 0.02),
+                 "observe_target_motion": True}
+
+
+@pytest.mark.parametrize("env_id, kwargs", [*((i, {}) for i in IDS), ("FlexCapture-v0", MOVING_TARGET)])
+def test_env_checkers(env_id, kwargs):
     from gymnasium.utils.env_checker import check_env as gym_check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
-    env = make(env_id, render_mode="rgb_array")
+    env = make(env_id, render_mode="rgb_array", **kwargs)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         gym_check_env(env.unwrapped, skip_render_check=False)
@@ -718,3 +723,32 @@ def test_system_momentum_is_kept_through_a_tumbling_capture(engine):
             break
     assert grasped and info["peak_impact_force_N"] > 1.0, info  # the impact and the grasp happened
     assert drift <= 1e-9 * scale, f"momentum drift {drift:.3e} > 1e-9 x {scale:.3e}"
+
+
+def test_target_motion_entries_follow_the_coasting_target():
+    """``observe_target_motion``: before the hand meets it, the free target's attitude grows as
+    omega t and its handle point moves at the observed handle velocity (the central difference of
+    the handle's position, hand + handle_to_hand, over two periods agrees to the O(omega^2 r dt^2)
+    of a point on a circle); the 34 entries before them are the static layout's."""
+    kwargs = dict(obs_noise_std=0.0, observe_target_motion=True)
+    env = make("FlexCapture-v0", **kwargs)
+    plain = make("FlexCapture-v0", obs_noise_std=0.0)
+    options = {"target_velocity_m_s": (0.002, -0.001), "target_spin_rate_rad_s": 0.02}
+    obs, _ = env.reset(seed=0, options=options)
+    obs_plain, _ = plain.reset(seed=0, options=options)
+    layout = env.unwrapped.layout
+    assert layout.size == plain.unwrapped.layout.size + 4
+    np.testing.assert_array_equal(obs[:plain.unwrapped.layout.size], obs_plain)
+    sl, inv = layout.slices, layout.inv_scale
+    period = env.unwrapped.config.mission.control_period_s
+    handles = []
+    for k in range(1, 21):
+        obs, *_ = env.step(zeros(env))
+        raw = obs.astype(float) / inv
+        u = env.unwrapped
+        handle = u.mission.world.target.handle_point()
+        handles.append((handle, raw[sl["handle_velocity"]]))
+        assert raw[sl["target_spin_rate"]][0] == pytest.approx(0.02, rel=1e-6)
+        assert raw[sl["target_attitude"]][0] == pytest.approx(0.02 * k * period, rel=1e-6)
+    for (h0, _), (_, v1), (h2, _) in zip(handles, handles[1:], handles[2:]):
+        np.testing.assert_allclose((h2 - h0) / (2 * period), v1, rtol=0, atol=1e-6)

@@ -62,8 +62,8 @@ P_OBSERVE, P_APPROACH, P_CAPTURE, P_STABILISE, P_DONE, P_FAILED = range(6)
 (M_PHASE, M_PLAN_T, M_TIME_LIMIT, M_CAP_X, M_CAP_Y, M_CART_X0, M_CART_Y0, M_CART_DX, M_CART_DY, M_Q0_X, M_Q0_Y,
  M_Q0_TH, M_D0, M_D_PREV, M_WAS_GRASPED, M_PREV_PEAK, M_TRUNCATED, M_ENDED, M_MAX_ATT, M_TRACK_SQ, M_TRACK_N,
  M_EFFORT, M_RING_HEAD, M_RING_N, M_LAST_T, M_LAST_QX, M_LAST_QY, M_STRAIN, M_HAND_X, M_HAND_Y, M_HAND_VX,
- M_HAND_VY, M_HAND_ANGLE, M_STATUS) = range(34)
-N_MISSION = 34
+ M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W) = range(36)
+N_MISSION = 36
 #: M_STATUS: how a divergence came about (the readable path's exception), 0 none
 STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 
@@ -71,8 +71,8 @@ STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 (S_DT, S_PERIOD, S_N_STEPS, S_N_SUB, S_SWITCH_GAP, S_TIMEOUT, S_STABILISE_T, S_STABILISED_RATE, S_MASS_SCALE,
  S_CAP_INERTIA_X, S_CAP_INERTIA_Y, S_CAP_DAMPING_X, S_CAP_DAMPING_Y, S_CAP_STIFFNESS_X, S_CAP_STIFFNESS_Y,
  S_NULL_DAMPING, S_SINGULAR, S_IMPEDANCE, S_RESIDUAL, S_REACH_LIMIT, S_MOUNT_X, S_MOUNT_Y, S_VIBRATION_WINDOW,
- S_TIME_TOL, S_INTEGRATOR) = range(25)
-N_SETTINGS = 25
+ S_TIME_TOL, S_INTEGRATOR, S_TARGET_MOTION) = range(26)
+N_SETTINGS = 26
 
 # ---- per-joint gains (rows)
 G_KP, G_KD, G_STAB_KP, G_STAB_KD, G_VIBRATION, G_LIMIT, G_RESIDUAL = range(7)
@@ -86,9 +86,12 @@ def _hand(fpar, ipar, angle_row, q, qd, ms):
     ee = dynamics(fpar, ipar, q, qd, 0)[4]
     vx = 0.0
     vy = 0.0
+    w = 0.0
     for k in range(n):
         vx += ee[3 + k] * qd[k]
         vy += ee[3 + n + k] * qd[k]
+        w += angle_row[k] * qd[k]
+    ms[M_HAND_W] = w
     ms[M_HAND_X] = ee[0]
     ms[M_HAND_Y] = ee[1]
     ms[M_HAND_ANGLE] = ee[2]
@@ -202,7 +205,7 @@ def _record(plant_fpar, ipar, q, tau, ms, ws, ring, settings):
 
 
 @njit(cache=True)
-def _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, out):
+def _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, target_motion, out):
     """``CaptureTask.raw_observation`` into ``out`` (the layout of ``observation.entry_sizes``)."""
     nj = joints.shape[0]
     out[0] = q[0] - ms[M_Q0_X]
@@ -246,6 +249,21 @@ def _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, out):
     out[k + 12] = max(0.0, (limit - ws[wk.W_T]) / limit)
     for a in range(nj):
         out[k + 13 + a] = tau_b[a]
+    if target_motion:  # ``CaptureTask._target_motion``
+        k += 13 + nj
+        out[k] = pth - ms[M_TTH0]
+        if ws[wk.W_GRASPED] == 0.0:
+            hvx, hvy = wk._handle_velocity(ws, px + (c * ox - s * oy), py + (s * ox + c * oy))
+            out[k + 1] = hvx
+            out[k + 2] = hvy
+            out[k + 3] = ws[wk.W_TW]
+        else:
+            rx = px + c * ox - s * oy - hx
+            ry = py + s * ox + c * oy - hy
+            w = ms[M_HAND_W]
+            out[k + 1] = ms[M_HAND_VX] - w * ry
+            out[k + 2] = ms[M_HAND_VY] + w * rx
+            out[k + 3] = w
 
 
 @njit(cache=True)
@@ -313,7 +331,7 @@ def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joint
     ms[M_WAS_GRASPED] = 1.0 if grasped else 0.0
     reward_row[_SUCCEEDED] = 1.0 if ms[M_PHASE] == P_DONE else 0.0
     reward_row[_FAILED] = 1.0 if ws[wk.W_FAILURE] != wk.FAIL_NONE else 0.0
-    _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, raw)
+    _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, settings[S_TARGET_MOTION] != 0.0, raw)
 
 
 @njit(cache=True)
@@ -397,5 +415,5 @@ def start_episode(plant_fpar, model_fpar, ipar, angle_row, joints, base, flex, t
     _record(plant_fpar, ipar, q, np.zeros(joints.shape[0]), ms, ws, ring, settings)
     status = baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, ws, theta_hold, breaks,
                              coefficients, gains, settings, tau_b)
-    _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, raw)
+    _raw_observation(q, qd, joints, tip_v, inv_length, ms, ws, tgt, tau_b, settings[S_TARGET_MOTION] != 0.0, raw)
     return status

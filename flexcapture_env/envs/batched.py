@@ -94,6 +94,7 @@ class BatchedCapture:
         s[core.S_VIBRATION_WINDOW] = VIBRATION_WINDOW_S
         s[core.S_TIME_TOL] = TIME_TOLERANCE_S
         s[core.S_INTEGRATOR] = INTEGRATORS.index(cfg.simulation.integrator)
+        s[core.S_TARGET_MOTION] = float(bool(options.observe_target_motion))
         self.settings = s
         g = np.zeros((core.N_GAINS, nj))
         g[core.G_KP] = np.broadcast_to(control.joint_kp_1_s2, nj)
@@ -169,6 +170,7 @@ class BatchedCapture:
         ms[core.M_CART_X0:core.M_CART_Y0 + 1] = m.plan.cartesian.start_xy
         ms[core.M_CART_DX:core.M_CART_DY + 1] = m.plan.cartesian.displacement
         ms[core.M_Q0_X:core.M_Q0_TH + 1] = w.q[:3]
+        ms[core.M_TTH0] = w.target.pose[2]
         ms[core.M_D0] = task.d0
         ms[core.M_D_PREV] = task.d0
         breaks, coefficients = spline_arrays(m.plan.joint_spline)

@@ -86,6 +86,7 @@ class EnvOptions:
     tip_mass_scale_range: tuple = DEFAULT_TIP_MASS_SCALE_RANGE
     target_velocity_range_m_s: object = DEFAULT_TARGET_VELOCITY_RANGE_M_S
     target_spin_rate_range_rad_s: tuple = DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S
+    observe_target_motion: bool = False
     obs_noise_std: float | None = None
     observation_scales: Mapping | None = None
     render_mode: str | None = None
@@ -154,6 +155,8 @@ class EnvOptions:
                              f"{self.residual_scale!r}")
         if not isinstance(self.randomize, (bool, np.bool_)):
             raise ValueError(f"randomize must be True or False, got {self.randomize!r}")
+        if not isinstance(self.observe_target_motion, (bool, np.bool_)):
+            raise ValueError(f"observe_target_motion must be True or False, got {self.observe_target_motion!r}")
         if self.obs_noise_std is not None and not (isinstance(self.obs_noise_std, (int, float))
                                                    and np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
             raise ValueError(f"obs_noise_std must be None or a number >= 0, got {self.obs_noise_std!r}")
@@ -248,7 +251,8 @@ class CaptureTask:
         self.n_joints = self.config.robot.n_links
         self.limit = np.asarray(self.config.control.torque_limit_Nm, dtype=float)
         self.residual_gain = options.residual_scale * self.limit
-        self.layout = ObservationLayout.build(self.n_joints, self.limit, options.observation_scales)
+        self.layout = ObservationLayout.build(self.n_joints, self.limit, options.observation_scales,
+                                              bool(options.observe_target_motion))
         self.model = estimated_model(self.config)
         self.factory = MissionFactory(self.config, self.model)
         self.ranges = options.ranges()
@@ -282,6 +286,7 @@ class CaptureTask:
             self._inv_length = 1.0 / np.asarray(plant.params.length_m, dtype=float)
             self._joints = plant.joint_slice
         self.q0 = m.world.q.copy()
+        self.target_angle0 = float(m.world.target.pose[2])
         self.time_limit_s = m.time_limit_s
         self.failure: str | None = None
         self.failure_detail: str | None = None
@@ -416,7 +421,28 @@ class CaptureTask:
             out[phase.start + int(m.phase) - int(Phase.APPROACH)] = 1.0
         out[sl["time_left"]] = max(0.0, (self.time_limit_s - m.t) / self.time_limit_s)
         out[sl["baseline_torque"]] = self.tau_baseline
+        if "target_spin_rate" in sl:
+            self._target_motion(out, pose, sl)
         return out
+
+    def _target_motion(self, out: np.ndarray, pose: np.ndarray, sl: dict) -> None:
+        """The target-motion entries (``observation``): before the grasp the free target's, after
+        it the held target's (rigid with the hand)."""
+        w = self.mission.world
+        out[sl["target_attitude"]] = pose[2] - self.target_angle0
+        if not w.grasped:
+            handle = w.target.handle_point()
+            out[sl["handle_velocity"]] = w.target.point_velocity(handle)
+            out[sl["target_spin_rate"]] = w.target.velocity[2]
+        else:
+            hand_pose, _, hand_velocity = w.hand_state()
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            ox, oy = self.handle_offset
+            rx = pose[0] + c * ox - s * oy - hand_pose[0]
+            ry = pose[1] + s * ox + c * oy - hand_pose[1]
+            omega = hand_velocity[2]
+            out[sl["handle_velocity"]] = (hand_velocity[0] - omega * ry, hand_velocity[1] + omega * rx)
+            out[sl["target_spin_rate"]] = omega
 
     # ---------------------------------------------------------------- info
     def end_info(self) -> dict:
@@ -560,6 +586,8 @@ class FlexCaptureEnv(gym.Env):
       ``tip_mass_scale_range`` ((0.9, 1.1)), ``target_velocity_range_m_s`` (0: at rest; half-width
       per axis of the target's velocity [m/s]), ``target_spin_rate_range_rad_s`` ((0, 0); (low,
       high) of the spin rate's magnitude, random sign): ``randomization``;
+    * ``observe_target_motion`` (False): append the target's attitude, handle velocity and spin
+      rate to the observation (``observation``; 4 entries);
     * ``obs_noise_std``, ``observation_scales`` (dict entry -> scale, also the references of
       the base costs of the reward): above;
     * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link

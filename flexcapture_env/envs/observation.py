@@ -31,12 +31,22 @@ baseline_torque       n      the baseline controller's torque for this state ove
                              actuator limit, tau_baseline / limit [-]                    limit
 ====================  =====  ==========================================================  ==========
 
+With ``observe_target_motion=True`` (a moving target, ``target_velocity_range_m_s`` /
+``target_spin_rate_range_rad_s``) three entries follow, after the grasp those of the held target:
+
+====================  =====  ==========================================================  ==========
+target_attitude       1      target angle minus its angle at reset [rad]                 1 rad
+handle_velocity       2      inertial velocity of the target's handle point [m/s]        0.05 m/s
+target_spin_rate      1      the target's angular rate [rad/s]                           0.05 rad/s
+====================  =====  ==========================================================  ==========
+
 The scales are :data:`SCALES` unless the env's ``observation_scales`` kwarg overrides some:
 ``FlexCapture-v0`` is registered with base_attitude 2e-3 rad and base_rate 5e-3 rad/s, the
 excursions of its own baseline (at the shared 0.05 its base attitude read 0.01 .. 0.05, the
 level of the sensor noise; ``flexcapture_env.registration``).
 
-Size: 19 + 5 n (34 for ``three_link``, 29 for ``paper_2link``). The tip-deflection entries
+Size: 19 + 5 n (34 for ``three_link``, 29 for ``paper_2link``); 4 more with the target's
+motion. The tip-deflection entries
 are the tip node's transverse coordinate of each link's floating frame (``robot.tip_indices``).
 
 Every entry is clipped to +-``OBS_BOUND`` (1e4, the Box bounds; only a diverging state gets
@@ -71,7 +81,12 @@ SCALES: dict[str, float] = {
     "hand_velocity": 0.05,
     "handle_to_hand": 0.1,
     "contact_force": 10.0,
+    "target_attitude": 1.0,
+    "handle_velocity": 0.05,
+    "target_spin_rate": 0.05,
 }
+#: the entries ``observe_target_motion`` appends, in order
+TARGET_MOTION_ENTRIES = (("target_attitude", 1), ("handle_velocity", 2), ("target_spin_rate", 1))
 
 
 def resolve_scales(scales: Mapping[str, float] | None) -> dict[str, float]:
@@ -89,15 +104,16 @@ UNSCALED = ("grasped", "phase", "time_left")
 TORQUE_ENTRY = "baseline_torque"
 
 
-def entry_sizes(n_joints: int) -> list[tuple[str, int]]:
-    """``[(name, size), ...]`` of the observation, in order."""
+def entry_sizes(n_joints: int, target_motion: bool = False) -> list[tuple[str, int]]:
+    """``[(name, size), ...]`` of the observation, in order (``target_motion``: the entries of
+    :data:`TARGET_MOTION_ENTRIES` at the end)."""
     n = int(n_joints)
     return [
         ("base_position", 2), ("base_attitude", 1), ("base_velocity", 2), ("base_rate", 1),
         ("joint_angle", n), ("joint_rate", n), ("tip_deflection", n), ("tip_deflection_rate", n),
         ("hand_to_capture", 2), ("hand_velocity", 2), ("handle_to_hand", 2), ("contact_force", 2),
         ("grasped", 1), ("phase", 3), ("time_left", 1), ("baseline_torque", n),
-    ]
+    ] + (list(TARGET_MOTION_ENTRIES) if target_motion else [])
 
 
 @dataclass(frozen=True)
@@ -110,14 +126,16 @@ class ObservationLayout:
     noisy: np.ndarray  # (size,) bool
 
     @classmethod
-    def build(cls, n_joints: int, torque_limit_Nm, scales: Mapping[str, float] | None = None) -> ObservationLayout:
-        """The layout for ``n_joints``; ``scales`` overrides entries of :data:`SCALES` (``resolve_scales``)."""
+    def build(cls, n_joints: int, torque_limit_Nm, scales: Mapping[str, float] | None = None,
+              target_motion: bool = False) -> ObservationLayout:
+        """The layout for ``n_joints`` (``target_motion``: with the target's motion entries);
+        ``scales`` overrides entries of :data:`SCALES` (``resolve_scales``)."""
         scales = resolve_scales(scales)
         limit = np.asarray(torque_limit_Nm, dtype=float).reshape(-1)
         if limit.shape != (n_joints,):
             raise ValueError(f"torque_limit_Nm must have {n_joints} entries, got {limit.shape}")
         slices, scale, noisy, start = {}, [], [], 0
-        for name, size in entry_sizes(n_joints):
+        for name, size in entry_sizes(n_joints, target_motion):
             slices[name] = slice(start, start + size)
             start += size
             if name == TORQUE_ENTRY:  # the controller's own output: known exactly
