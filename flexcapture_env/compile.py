@@ -67,6 +67,11 @@ STAMP_NAME = "flexcapture_kernels.sha256"
 NOTICE = "compiling the physics kernels with numba (first run only: one to a few minutes; cached afterwards)"
 #: kernels the warm-up leaves alone: they compile on first use, if ever
 NOT_IN_WARM_UP: dict[str, str] = {}
+#: modules whose kernels have no Python caller: they are compiled into the batched core
+#: (``envs._core_kernel``), whose own cache entry says whether they need compiling. numba writes a
+#: callee's own cache entry only when it compiles the callee itself, so after a source change one
+#: could stay absent while the core's is valid - and every CLI run announced a compile that never came.
+INNER_MODULES = ("flexcapture_env.sim._world_kernel",)
 #: physics step of the warm-up mission [s]: the env's step, 5x fewer steps than the config's 1 ms
 WARM_UP_PHYSICS_DT_S = 0.005
 
@@ -155,7 +160,8 @@ def _has_valid_cache(dispatcher) -> bool:
 def cold_kernels() -> list[str]:
     """Names of the kernels numba would compile (no cache entry for their current source)."""
     return [name for name, d in kernels().items()
-            if name not in NOT_IN_WARM_UP and not d.signatures and not _has_valid_cache(d)]
+            if name not in NOT_IN_WARM_UP and name.rsplit(".", 1)[0] not in INNER_MODULES
+            and not d.signatures and not _has_valid_cache(d)]
 
 
 def _stage_mission() -> None:

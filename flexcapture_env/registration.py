@@ -18,7 +18,8 @@ interpreter (the ``module:`` prefix imports the package first).
   per period than the AVF's 2 of 5 ms (the README's Speed section).
   Over seeds 0..99 (AVF, 5 ms) one episode ends differently from 1 ms: seed 46 meets the capture
   condition only marginally, grasps at 1 ms and times out at 5 ms (same impact, 3.98 N)
-  (``benchmarks/bench_env.py --success-rate`` gives the rate of the current default).
+  (success rate 99 %); with the midpoint at 2.5 ms all 100 are captured, zero residual
+  (``benchmarks/bench_env.py --success-rate``: 100/100; full-scale random residuals 17/100).
   Observation scales (``observation_scales``) of the base attitude 2e-3 rad and of its rate
   5e-3 rad/s instead of the shared 0.05 and 0.05 (which fit paper_2link's 0.14 rad swings): the
   zero-residual baseline's max attitude deviation over seeds 0..9 is 0.35 .. 2.5 mrad, its peak

@@ -56,10 +56,14 @@ def test_no_two_kernels_share_a_cache_entry():
 
 
 def test_an_empty_cache_is_detected_without_compiling(tmp_path):
-    """With an empty NUMBA_CACHE_DIR every kernel of the warm-up is reported cold, and checking
-    compiles nothing (the cache stays empty)."""
+    """With an empty NUMBA_CACHE_DIR every kernel of the warm-up is reported cold (but those
+    compiled only into the batched core, ``INNER_MODULES``: the core's entry speaks for them),
+    and checking compiles nothing (the cache stays empty)."""
     proc = run_python("-m", "flexcapture_env.compile", "--check", cache_dir=tmp_path)
-    n_warm_up = len(kernels.kernels()) - len(kernels.NOT_IN_WARM_UP)
+    found = kernels.kernels()
+    inner = [name for name in found if name.rsplit(".", 1)[0] in kernels.INNER_MODULES]
+    assert inner and "flexcapture_env.envs._core_kernel.core_step_serial" in found
+    n_warm_up = len(found) - len(kernels.NOT_IN_WARM_UP) - len(inner)
     assert proc.returncode == 1, proc.stderr
     assert f"{n_warm_up} of {len(kernels.kernels())} kernels not compiled yet" in proc.stdout
     assert not any(tmp_path.rglob("*.nbi"))
