@@ -14,30 +14,47 @@ Outputs in ``--out`` (default ``outputs/baseline_<config>``):
   post-capture stabilisation (from the grasp on);
 * ``timeseries.csv`` (one row per control period), ``contact.csv`` (one row per contact
   substep), ``metrics.json``.
+
+``--target-spin RAD_S`` and ``--target-velocity VX,VY`` set the target moving (spin rate [rad/s],
+centre-of-mass velocity [m/s]; it coasts until the hand meets it): the hand-path plot then draws
+the handle's path, and ``metrics.json`` records the motion. Today's baseline plans to where the
+handle is at the start, so it catches only slow targets (``benchmarks/spin_sweep.py``).
 """
 from __future__ import annotations
 
 import argparse
 import csv
 import json
+import math
 import time
 from pathlib import Path
 
+import numpy as np
+
 from flexcapture_env import load_config
 from flexcapture_env.mission import CaptureMission
+from flexcapture_env.model.target import TargetBody
 
 
-def run(config: str, out: Path | None, capture_controller: str | None = None, plots: bool = True) -> dict:
+def run(config: str, out: Path | None, capture_controller: str | None = None, plots: bool = True,
+        target_spin_rad_s: float = 0.0, target_velocity_m_s: tuple[float, float] = (0.0, 0.0)) -> dict:
     overrides = {"mission": {"capture_controller": capture_controller}} if capture_controller else None
     cfg = load_config(config, overrides=overrides)
+    motion = [float(target_velocity_m_s[0]), float(target_velocity_m_s[1]), float(target_spin_rad_s)]
+    if not all(math.isfinite(v) for v in motion):
+        raise ValueError(f"the target's velocity and spin must be finite, got {motion}")
     start = time.perf_counter()
-    mission = CaptureMission(cfg)
+    target = TargetBody.at_rest(cfg.target)
+    target.velocity = np.array(motion)
+    mission = CaptureMission(cfg, target=target)
     result = mission.run()
     wall = time.perf_counter() - start
     out = Path(out) if out is not None else Path("outputs") / f"baseline_{cfg.name}"
     out.mkdir(parents=True, exist_ok=True)
     summary = {"config": cfg.name, "success": result.success, "failure": result.failure,
-               "capture_controller": cfg.mission.capture_controller, "wall_time_s": wall, **result.metrics}
+               "capture_controller": cfg.mission.capture_controller, "target_velocity_x_m_s": motion[0],
+               "target_velocity_y_m_s": motion[1], "target_spin_rate_rad_s": motion[2], "wall_time_s": wall,
+               **result.metrics}
     (out / "metrics.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     _write_csv(mission, result, out)
     if plots:
@@ -74,7 +91,22 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", type=Path, default=None, help="output directory (default: outputs/baseline_<config>)")
     p.add_argument("--capture-controller", choices=("impedance", "computed_torque"), default=None,
                    help="override mission.capture_controller")
-    p.set_defaults(func=lambda a: _print(run(a.config, a.out, a.capture_controller)))
+    p.add_argument("--target-spin", type=float, default=0.0, metavar="RAD_S",
+                   help="the target's spin rate at the start [rad/s] (default 0: at rest)")
+    p.add_argument("--target-velocity", type=_velocity, default=(0.0, 0.0), metavar="VX,VY",
+                   help="the target's centre-of-mass velocity at the start [m/s] (default 0,0)")
+    p.set_defaults(func=lambda a: _print(run(a.config, a.out, a.capture_controller, target_spin_rad_s=a.target_spin,
+                                             target_velocity_m_s=a.target_velocity)))
+
+
+def _velocity(text: str) -> tuple[float, float]:
+    try:
+        vx, vy = (float(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected VX,VY in m/s (e.g. 0.001,0), got {text!r}") from None
+    if not (math.isfinite(vx) and math.isfinite(vy)):
+        raise argparse.ArgumentTypeError(f"the velocity must be finite, got {text!r}")
+    return vx, vy
 
 
 def _print(summary: dict) -> int:

@@ -71,7 +71,7 @@ PLAN_SAMPLES = 400
 BASE_FACE, BASE_EDGE = "#d5d8de", "#3c4048"
 TARGET_FACE, TARGET_EDGE = "#fbe3c4", "#9a5a12"
 ARM_COLORS = {"start": "0.65", "end": "0.15"}
-PLAN_COLOR, FLOWN_COLOR, HANDLE_COLOR = "#1f5fbf", "k", "#4a2c05"
+PLAN_COLOR, FLOWN_COLOR, HANDLE_COLOR, HANDLE_PATH_COLOR = "#1f5fbf", "k", "#4a2c05", "#e6550d"
 
 
 # ----------------------------------------------------------------------------- shared helpers
@@ -303,6 +303,23 @@ def _draw_target(ax, mission, pose: np.ndarray, when: str) -> None:
                         edgecolor=HANDLE_COLOR, zorder=4, label="handle" if end else None))
 
 
+def _handle_path(mission, result) -> np.ndarray | None:
+    """(n, 2) positions of the handle over the mission [m] (after the grasp: where the hand holds
+    it), or None for a target at rest at the start (one that only the impact moves)."""
+    pose = np.asarray(result.history["target_pose"], dtype=float)
+    if len(pose) < 2 or np.max(np.abs(pose[1] - pose[0])) == 0.0:
+        return None
+    off = np.asarray(mission.target.config.handle_offset_m, dtype=float)
+    c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+    return pose[:, :2] + np.stack([c * off[0] - s * off[1], s * off[0] + c * off[1]], axis=1)
+
+
+def _draw_handle_path(ax, mission, result) -> None:
+    path = _handle_path(mission, result)
+    if path is not None:
+        ax.plot(path[:, 0], path[:, 1], color=HANDLE_PATH_COLOR, lw=2, zorder=6, label="handle, its path")
+
+
 def _planned_path(mission) -> np.ndarray:
     p = mission.plan.cartesian_reference(np.linspace(0.0, mission.plan.duration_s, PLAN_SAMPLES))[0]
     return np.asarray(p).reshape(-1, 2)
@@ -336,6 +353,7 @@ def _scene_panel(ax, mission, result, planned: np.ndarray, zoom) -> None:
         _draw_target(ax, mission, h["target_pose"][k], when)
         _draw_arm(ax, mission.plant, h["q"][k], when)
     _draw_paths(ax, planned, h["hand"], mission.capture_point)
+    _draw_handle_path(ax, mission, result)
     (x0, x1), (y0, y1) = zoom
     ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1, edgecolor="m", zorder=8, label="zoom (b)"))
     ax.set(title=f"(a) {mission.config.name}: the scene", xlabel="x [m]", ylabel="y [m]")
@@ -350,6 +368,7 @@ def _zoom_panel(ax, mission, result, planned: np.ndarray, zoom, deviation_mm: fl
     _draw_target(ax, mission, h["target_pose"][0], "start")
     _draw_arm(ax, mission.plant, h["q"][-1], "end")
     _draw_paths(ax, planned, h["hand"], mission.capture_point)
+    _draw_handle_path(ax, mission, result)
     held = np.flatnonzero(t >= _capture_time(result))
     if held.size:
         ax.add_patch(Circle(h["hand"][held[0]], mission.config.contact.gripper_radius_m, fill=False, edgecolor="g",

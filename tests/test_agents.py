@@ -425,6 +425,7 @@ def test_compare_zero_residual_equals_baseline(tmp_path, capsys):
     (["evaluate", "--model", "{tmp}/missing.zip", "--episodes", "1"], "model file"),
     (["evaluate", "--model", "{tmp}/bad.zip", "--episodes", "1"], "not a Stable-Baselines3 model"),
     (["compare", "--model", "{tmp}/missing.zip"], "not found"),
+    (["baseline", "--target-spin", "nan", "--out", "{tmp}/x"], "must be finite"),
 ])
 def test_cli_errors_are_one_line(argv, message, tmp_path, capsys, ppo_pendulum):
     (tmp_path / "bad.zip").write_text("not a zip")

@@ -109,3 +109,34 @@ def test_hand_path_draws_base_stem_centre_of_mass_and_zooms_on_the_approach(figu
     # (c) in micrometres: the approach's deviation is visible (spans a good part of the axis)
     xy = np.vstack([np.column_stack(line.get_data()) for line in deviation.get_lines() if "phase" in line.get_label()])
     assert np.ptp(xy, axis=0).max() > 0.3 * max(np.ptp(deviation.get_xlim()), np.ptp(deviation.get_ylim()))
+
+
+def test_the_handle_path_of_a_moving_target_is_drawn(tmp_path):
+    """``flexcapture baseline --target-spin --target-velocity``: the handle's path is the target's
+    coasting motion until the grasp (centre-of-mass velocity plus the spin about it), drawn in
+    the hand-path plot; a target at rest draws none."""
+    from agents.baseline_cmd import run
+
+    summary = run("three_link", tmp_path, target_spin_rad_s=0.005, target_velocity_m_s=(0.0005, -0.0003))
+    assert summary["success"] and summary["target_spin_rate_rad_s"] == 0.005
+    cfg = load_config("three_link")
+    from flexcapture_env.model.target import TargetBody
+
+    motion = np.array([0.0005, -0.0003, 0.005])
+    target = TargetBody.at_rest(cfg.target)
+    target.velocity = motion.copy()
+    mission = CaptureMission(cfg, target=target)
+    result = mission.run()
+    path = plots._handle_path(mission, result)
+    t = result.history["t"]
+    k = int(np.searchsorted(t, result.contact_t[0])) - 1  # the last row before the first contact: coasted
+    coasted = TargetBody.at_rest(cfg.target)
+    coasted.velocity = motion
+    coasted.coast(float(t[k]))
+    np.testing.assert_allclose(path[k], coasted.handle_point(), rtol=0, atol=1e-12)
+    legend = [t.get_text() for ax in plots.plot_hand_path(mission, result).axes if ax.get_legend()
+              for t in ax.get_legend().get_texts()]
+    assert "handle, its path" in legend
+    assert (tmp_path / "hand_path.png").is_file()
+    static = CaptureMission(cfg)
+    assert plots._handle_path(static, static.run()) is None
