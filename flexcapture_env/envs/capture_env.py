@@ -504,8 +504,9 @@ class FlexCaptureEnv(gym.Env):
     A NaN or infinite action, a wrong shape or a non-numeric dtype raises ``ValueError``.
 
     ## Observation space
-    ``Box(-1e4, 1e4, (19 + 5 n,), float32)``, each physical quantity divided by a fixed scale
-    (``observation.SCALES``) so entries are of order one (clipped to the bounds, NaN -> 0):
+    ``Box(-1e4, 1e4, (19 + 5 n,), float32)`` (23 + 5 n with the target's motion), each physical
+    quantity divided by a fixed scale (``observation.SCALES``) so entries are of order one (clipped
+    to the bounds, NaN -> 0):
 
     | Num            | Observation                                          | Unit   | Scale     |
     |----------------|------------------------------------------------------|--------|-----------|
@@ -524,9 +525,17 @@ class FlexCaptureEnv(gym.Env):
     | next 1         | grasp closed (0 / 1)                                 | -      | -         |
     | next 3         | phase one-hot: APPROACH, CAPTURE, STABILISE          | -      | -         |
     | next 1         | time left over the time limit, 1 -> 0                | -      | -         |
-    | last n         | the baseline torque over the actuator limit          | -      | limit     |
+    | next n         | the baseline torque over the actuator limit          | -      | limit     |
 
-    (n = 3 joints: 34 entries; n = 2: 29.) The scales are ``observation.SCALES``;
+    With ``observe_target_motion=True`` four more (after the grasp, of the held target):
+
+    | Num            | Observation                                          | Unit   | Scale     |
+    |----------------|------------------------------------------------------|--------|-----------|
+    | next 1         | target angle minus its angle at reset                | rad    | 1         |
+    | next 2         | inertial velocity of the target's handle point       | m/s    | 0.05      |
+    | last 1         | the target's spin rate                               | rad/s  | 0.05      |
+
+    (n = 3 joints: 34 entries, 38 with the target's motion; n = 2: 29.) The scales are ``observation.SCALES``;
     ``observation_scales`` overrides some of them (``FlexCapture-v0`` is registered with
     base_attitude 2e-3 rad and base_rate 5e-3 rad/s for three_link, its own baseline excursions; see
     ``flexcapture_env.registration``). ``obs_noise_std`` adds Gaussian noise of that std
@@ -617,7 +626,8 @@ class FlexCaptureEnv(gym.Env):
       instead of the AVF at 5 ms: momentum exact (1e-14 of its scale against 1.5e-9) and the
       baseline's metrics within 0.7 % of the AVF at 0.5 ms (the AVF at 5 ms: 1.0 %), at less
       cost per period. Results made before reproduce with ``integrator="avf",
-      physics_dt_s=0.005``.
+      physics_dt_s=0.005``. The target-motion kwargs and ``observe_target_motion`` are new and
+      off by default (the same episodes).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
