@@ -8,7 +8,10 @@ spin rate: success rate, failure counts, median / max peak impact force, median 
 vibration, median max tip deflection) and ``<out>/spin_sweep.png`` (success rate, peak impact
 force and residual vibration against the spin rate), and prints the table.
 
-Run: ``python benchmarks/spin_sweep.py`` (0 .. 5 deg/s, 20 seeds each, ~1 min here);
+Episodes the baseline gives up on before they start (``CaptureMission``: no intercept, or the
+predicted handle out of reach) count as failures ``gave_up``.
+
+Run: ``python benchmarks/spin_sweep.py`` (0 .. 10 deg/s, 20 seeds each, ~1 min here);
 ``--spins-deg-s 0 0.5 1 2 --episodes 100 --velocity 0.001,0 --out outputs/spin_sweep``.
 """
 from __future__ import annotations
@@ -27,7 +30,9 @@ import gymnasium as gym  # noqa: E402
 
 from flexcapture_env.registration import register_envs  # noqa: E402
 
-DEFAULT_SPINS_DEG_S = (0.0, 0.5, 1.0, 1.5, 2.0, 2.9, 5.0)
+DEFAULT_SPINS_DEG_S = (0.0, 1.0, 2.0, 2.9, 4.0, 5.0, 6.0, 8.0, 10.0)
+#: an episode the baseline refuses to start (no intercept, or the predicted handle out of reach)
+GAVE_UP = "gave_up"
 
 
 def episode(env, seed: int, spin_rad_s: float, velocity_m_s: tuple[float, float]) -> dict:
@@ -37,7 +42,11 @@ def episode(env, seed: int, spin_rad_s: float, velocity_m_s: tuple[float, float]
     options = {"handle_position_m": p.handle_position_m, "target_mass_scale": p.target_mass_scale,
                "link_stiffness_scale": p.link_stiffness_scale, "tip_mass_scale": p.tip_mass_scale,
                "target_velocity_m_s": velocity_m_s, "target_spin_rate_rad_s": spin_rad_s}
-    env.reset(seed=seed, options=options)
+    try:
+        env.reset(seed=seed, options=options)
+    except ValueError as err:  # the baseline gives up before it starts: no intercept, out of reach
+        return {"failure": GAVE_UP, "is_success": False, "peak_impact_force_N": 0.0,
+                "residual_vibration_J": float("nan"), "max_tip_deflection_m": 0.0, "detail": str(err)}
     u = env.unwrapped
     plant = u.mission.plant
     tips = [plant.tip_indices(k)[1] for k in range(plant.params.n_links)]  # transverse tip coordinates

@@ -3,11 +3,19 @@
 Phases (paper section II.E) and what drives the joints in each, one decision per control period
 (``mission.control_period_s``, zero-order hold over the physics steps):
 
-1. ``OBSERVE`` (t = 0): read the target's handle position (the telescope of phase 1).
+1. ``OBSERVE`` (t = 0): read the target's handle position and motion (the telescope of phase 1;
+   the baseline's sensors are exact).
 2. plan (instantly, phases 2-3): a trigonometric-spline hand path from the hand's start to the
    capture point - the handle, less the gripper and handle radii along the approach direction,
    plus ``contact_overlap_m`` - knots, free-floating inverse
    kinematics, joint reference (``planning.plan_capture_trajectory``, ``mission.plan_mode``).
+   A moving target is intercepted: the handle is predicted where it will be at the end of the
+   approach, coasting (``TargetBody.handle_point_at``), and the approach's duration (its length
+   over ``approach_speed_m_s``) and the aim point are iterated to a fixed point (to
+   ``INTERCEPT_TOL_S``). The baseline gives up - ``ValueError`` before the mission starts - when
+   the iteration does not settle (the handle runs away faster than the approach closes in) or
+   the predicted handle is out of the arm's reach (the planner's check). A target at rest is
+   planned exactly as before.
 3. ``APPROACH``: computed torque (eq. 7-14) tracks the joint reference.
 4. ``CAPTURE`` (phase 4), from a gripper-handle gap below ``capture_switch_gap_m`` (or the end of
    the plan): the hand impedance law (eq. 15-18) about the rest of the planned hand path (so
@@ -48,6 +56,12 @@ from flexcapture_env.sim.capture import WORLD_FAILURE_CODES, CaptureWorld
 #: still moving after the stabilisation
 TIMEOUT, NOT_STABILISED = "timeout", "not_stabilised"
 MISSION_FAILURE_CODES = (*WORLD_FAILURE_CODES, TIMEOUT, NOT_STABILISED)
+#: the shortest planned approach [s]
+MIN_APPROACH_S = 0.5
+#: intercept of a moving target: the approach duration's fixed point to this [s], in at most so
+#: many iterations (each contracts by the handle's speed along the approach over the approach speed)
+INTERCEPT_TOL_S = 1e-6
+INTERCEPT_MAX_ITERATIONS = 50
 
 
 class Phase(IntEnum):
@@ -124,19 +138,32 @@ class CaptureMission:
         self._record(np.zeros(self.plant.n_joints), np.zeros(self.plant.n_joints))
 
     # ------------------------------------------------------------------ phases 1-3
-    def _plan_and_build(self, q0: np.ndarray) -> None:
-        handle = self.target.handle_point()  # phase 1: observation
-        hand0 = self.plant.end_effector(q0)[:2]
+    def _aim(self, handle: np.ndarray, hand0: np.ndarray) -> tuple[np.ndarray, float]:
+        """(capture point, approach duration [s]) for the handle at ``handle``."""
         approach = handle - hand0
         distance = float(np.hypot(*approach))
         if distance == 0:
             raise ValueError("the hand starts on the handle: nothing to approach")
         u = approach / distance
         reach = self.config.contact.gripper_radius_m + self.config.target.handle_radius_m
-        self.capture_point = handle - (reach - self.settings.contact_overlap_m) * u
-        travel = float(np.hypot(*(self.capture_point - hand0)))
-        self.plan = plan_capture_trajectory(self.model, q0, self.capture_point,
-                                            max(travel / self.settings.approach_speed_m_s, 0.5),
+        capture_point = handle - (reach - self.settings.contact_overlap_m) * u
+        travel = float(np.hypot(*(capture_point - hand0)))
+        return capture_point, max(travel / self.settings.approach_speed_m_s, MIN_APPROACH_S)
+
+    def _plan_and_build(self, q0: np.ndarray) -> None:
+        hand0 = self.plant.end_effector(q0)[:2]
+        self.capture_point, duration = self._aim(self.target.handle_point(), hand0)  # phase 1: observation
+        if self.target.moving:  # intercept: aim where the handle will be at the end of the approach
+            for _ in range(INTERCEPT_MAX_ITERATIONS):
+                self.capture_point, new = self._aim(self.target.handle_point_at(duration), hand0)
+                settled = abs(new - duration) <= INTERCEPT_TOL_S
+                duration = new
+                if settled:
+                    break
+            else:
+                raise ValueError(f"no intercept: the target's handle runs away faster than the approach "
+                                 f"({self.settings.approach_speed_m_s:g} m/s) closes in; the baseline gives up")
+        self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration,
                                             mode=self.settings.plan_mode)
         self.tracking = ComputedTorqueController.from_config(self.config, self.plan.joint_reference, model=self.model)
         # the impedance law follows the rest of the planned hand path (same approach speed as tracking)

@@ -128,3 +128,49 @@ def test_run_to_the_time_limit_fails_with_timeout(monkeypatch):
     result = mission.run()
     assert result.failure_code == TIMEOUT and result.failure == "time limit" and mission.phase == Phase.FAILED
     assert MISSION_FAILURE_CODES == ("force_limit", "escaped", "timeout", "not_stabilised")
+
+
+# ------------------------------------------------------------------ a moving target (issue 13)
+def _moving_target(cfg, vx: float, vy: float, spin: float):
+    from flexcapture_env.model.target import TargetBody
+
+    target = TargetBody.at_rest(cfg.target)
+    target.velocity = np.array([vx, vy, spin])
+    return target
+
+
+def test_a_moving_target_is_intercepted_where_its_handle_will_be():
+    """The plan of a drifting, spinning target ends where the coasting handle will be at the plan's
+    end (less the gripper and handle radii along the approach, plus the overlap: the same aim as for a
+    target at rest), with the duration that aim's length takes at the approach speed; and the
+    capture at 4 deg/s succeeds (aiming at the handle's start position, none in 20 seeds did at 2)."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    target = _moving_target(cfg, 0.001, -0.0005, np.deg2rad(4.0))
+    mission = CaptureMission(cfg, target=target)
+    duration = mission.plan.duration_s
+    hand0 = mission.plant.end_effector(mission.world.q)[:2]
+    predicted = target.handle_point_at(duration)
+    u = (predicted - hand0) / np.hypot(*(predicted - hand0))
+    reach = cfg.contact.gripper_radius_m + cfg.target.handle_radius_m
+    aim = predicted - (reach - cfg.mission.contact_overlap_m) * u
+    np.testing.assert_allclose(mission.capture_point, aim, rtol=0, atol=1e-7)  # INTERCEPT_TOL_S x handle speed
+    assert duration == pytest.approx(np.hypot(*(aim - hand0)) / cfg.mission.approach_speed_m_s, abs=1e-6)
+    np.testing.assert_allclose(mission.plan.cartesian_reference(duration)[0], aim, rtol=0, atol=1e-7)  # spline
+    result = mission.run()
+    assert result.success, result.failure
+
+
+def test_a_target_at_rest_is_planned_as_before():
+    """No motion, no iteration: the aim is the handle's position now (the static mission's plan)."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    mission = CaptureMission(cfg)
+    hand0 = mission.plant.end_effector(mission.world.q)[:2]
+    assert np.array_equal(mission._aim(mission.target.handle_point(), hand0)[0], mission.capture_point)
+
+
+def test_the_baseline_gives_up_on_a_target_it_cannot_intercept():
+    """A handle running away faster than the approach speed (0.05 m/s) has no intercept: the
+    mission refuses to start with a message that says so."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    with pytest.raises(ValueError, match="no intercept"):
+        CaptureMission(cfg, target=_moving_target(cfg, -0.06, 0.04, 0.0))  # away from the hand

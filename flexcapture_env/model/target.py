@@ -48,6 +48,19 @@ class TargetBody:
         c, s = math.cos(theta), math.sin(theta)
         return np.array([x + (c * ox - s * oy), y + (s * ox + c * oy)])
 
+    @property
+    def moving(self) -> bool:
+        """Whether the target has any velocity or spin."""
+        return bool(np.any(self.velocity != 0.0))
+
+    def handle_point_at(self, t: float) -> np.ndarray:
+        """Where the handle will be after coasting for t [s] (no force: the centre of mass moves on
+        a straight line, the body turns about it at its spin rate) [m]."""
+        x, y, theta = self.pose + t * self.velocity
+        ox, oy = self.config.handle_offset_m
+        c, s = math.cos(theta), math.sin(theta)
+        return np.array([x + (c * ox - s * oy), y + (s * ox + c * oy)])
+
     def point_velocity(self, point: np.ndarray) -> np.ndarray:
         """Velocity (x, y) [m/s] of the body point at ``point``: v + omega E (point - com)."""
         vx, vy, omega = self.velocity
