@@ -93,7 +93,9 @@ print("new", sorted(n for n, d in k.kernels().items() if len(d.signatures) != si
     proc = run_python("-c", script, cache_dir=tmp_path)
     assert proc.returncode == 0, proc.stderr
     lines = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
-    assert int(lines["cold_before"]) == len(kernels.kernels()) - len(kernels.NOT_IN_WARM_UP)
+    found = kernels.kernels()
+    inner = [name for name in found if name.rsplit(".", 1)[0] in kernels.INNER_MODULES]  # the core speaks for them
+    assert int(lines["cold_before"]) == len(found) - len(kernels.NOT_IN_WARM_UP) - len(inner)
     assert lines["unsigned"] == str(sorted(kernels.NOT_IN_WARM_UP))
     assert lines["cold"] == "[]" and lines["new"] == "[]"
     proc = run_python("-m", "flexcapture_env.compile", "--check", cache_dir=tmp_path)
