@@ -350,3 +350,25 @@ def test_core_equals_the_readable_path_with_a_tumbling_target(residual_seed, rel
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"],
                                  "target_velocity_range_m_s": 0.0005, "target_spin_rate_range_rad_s": (0.002, 0.008),
                                  "observe_target_motion": True}, [0, 1, 2], residual_seed), rel_tol)
+
+
+@pytest.mark.parametrize("n_robots", [1, 8])  # the serial and the threaded core step (PARALLEL_MIN_ROBOTS)
+def test_the_core_refuses_to_step_a_robot_without_an_episode(n_robots) -> None:
+    """A robot that was never reset (or whose episode ended) is not stepped: the call raises and
+    leaves every robot's state as it was."""
+    from gymnasium.utils import seeding
+
+    from flexcapture_env.envs._core_kernel import M_ENDED, PARALLEL_MIN_ROBOTS
+    from flexcapture_env.envs.batched import BatchedCapture
+    from flexcapture_env.envs.capture_env import EnvOptions
+    from flexcapture_env.registration import ENV_KWARGS
+
+    assert PARALLEL_MIN_ROBOTS == 8
+    core = BatchedCapture(EnvOptions.from_kwargs({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}), n_robots)
+    for i in range(n_robots):
+        core.reset_robot(i, seeding.np_random(i)[0])
+    core.ms[n_robots - 1, M_ENDED] = 1.0  # the last robot's episode has ended
+    q = core.q.copy()
+    with pytest.raises(RuntimeError, match="call reset"):
+        core.step(np.zeros((n_robots, core.n_joints)), np.ones(n_robots, dtype=bool))
+    np.testing.assert_array_equal(core.q, q)

@@ -371,7 +371,10 @@ def core_step_parallel(actions, active, plant_fpar, model_fpar, ipar, D, free, a
                        breaks, coefficients, ring, gains, settings, forces, contact, jac, piv, acc, reward_inputs,
                        raw):
     """Advance every robot with ``active[i]`` by one control period (module docstring), the robots
-    over numba's threads; the leading axis of every per-robot array is the robot."""
+    over numba's threads; the leading axis of every per-robot array is the robot. Returns 0, or
+    ``NOT_RUNNING`` (nothing stepped) when an active robot has no running episode."""
+    if _not_running(active, ms):
+        return NOT_RUNNING
     for i in prange(actions.shape[0]):
         if active[i]:
             _robot(i, actions, plant_fpar, model_fpar, ipar, D, free, angle_row, joints, base, flex, tip_v,
@@ -401,7 +404,7 @@ PARALLEL_MIN_ROBOTS = 8
 
 
 def core_step(actions, active, *arrays):
-    """``_core_step`` in the calling thread for few robots, over numba's threads for many."""
+    """``core_step_serial`` for few robots, ``core_step_parallel`` (numba's threads) for many."""
     step = core_step_parallel if actions.shape[0] >= PARALLEL_MIN_ROBOTS else core_step_serial
     return step(actions, active, *arrays)
 
