@@ -93,13 +93,14 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="override mission.capture_controller")
     p.add_argument("--target-spin", type=float, default=0.0, metavar="RAD_S",
                    help="the target's spin rate at the start [rad/s] (default 0: at rest)")
-    p.add_argument("--target-velocity", type=_velocity, default=(0.0, 0.0), metavar="VX,VY",
+    p.add_argument("--target-velocity", type=parse_velocity, default=(0.0, 0.0), metavar="VX,VY",
                    help="the target's centre-of-mass velocity at the start [m/s] (default 0,0)")
     p.set_defaults(func=lambda a: _print(run(a.config, a.out, a.capture_controller, target_spin_rad_s=a.target_spin,
                                              target_velocity_m_s=a.target_velocity)))
 
 
-def _velocity(text: str) -> tuple[float, float]:
+def parse_velocity(text: str) -> tuple[float, float]:
+    """``VX,VY`` [m/s] as a pair of finite floats (an argparse type)."""
     try:
         vx, vy = (float(v) for v in text.split(","))
     except ValueError:

@@ -28,6 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))  # measure this che
 
 import gymnasium as gym  # noqa: E402
 
+from agents.baseline_cmd import parse_velocity  # noqa: E402
 from flexcapture_env.registration import register_envs  # noqa: E402
 
 DEFAULT_SPINS_DEG_S = (0.0, 1.0, 2.0, 2.9, 4.0, 5.0, 6.0, 8.0, 10.0)
@@ -38,10 +39,8 @@ GAVE_UP = "gave_up"
 def episode(env, seed: int, spin_rad_s: float, velocity_m_s: tuple[float, float]) -> dict:
     """One zero-residual episode: the seed's randomised episode with the target's motion fixed."""
     env.reset(seed=seed)
-    p = env.unwrapped.episode_parameters
-    options = {"handle_position_m": p.handle_position_m, "target_mass_scale": p.target_mass_scale,
-               "link_stiffness_scale": p.link_stiffness_scale, "tip_mass_scale": p.tip_mass_scale,
-               "target_velocity_m_s": velocity_m_s, "target_spin_rate_rad_s": spin_rad_s}
+    options = {**env.unwrapped.episode_parameters.as_dict(), "target_velocity_m_s": velocity_m_s,
+               "target_spin_rate_rad_s": spin_rad_s}
     try:
         env.reset(seed=seed, options=options)
     except ValueError as err:  # the baseline gives up before it starts: no intercept, out of reach
@@ -122,13 +121,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--spins-deg-s", type=float, nargs="+", default=list(DEFAULT_SPINS_DEG_S))
     parser.add_argument("--episodes", type=int, default=20)
-    parser.add_argument("--velocity", default="0,0", help="the target's drift velocity VX,VY [m/s]")
+    parser.add_argument("--velocity", type=parse_velocity, default=(0.0, 0.0),
+                        help="the target's drift velocity VX,VY [m/s]")
     parser.add_argument("--out", type=Path, default=Path("outputs/spin_sweep"))
     args = parser.parse_args()
-    try:
-        vx, vy = (float(v) for v in args.velocity.split(","))
-    except ValueError:
-        parser.error(f"--velocity must be VX,VY in m/s, got {args.velocity!r}")
+    vx, vy = args.velocity
     if args.episodes < 1 or any(s < 0 for s in args.spins_deg_s):
         parser.error("--episodes must be >= 1 and the spin rates >= 0 (the sign alternates over the seeds)")
     print(f"FlexCapture-v0 zero-residual baseline, {args.episodes} seeds per spin rate (sign alternating), "

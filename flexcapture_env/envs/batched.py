@@ -196,8 +196,7 @@ class BatchedCapture:
         (validated); fills ``raw`` and ``reward_inputs`` for them."""
         if self.breaks is None:  # no robot was ever reset
             raise RuntimeError(NOT_RUNNING_MESSAGE)
-        status = core.core_step(actions if actions.dtype == np.float64 and actions.flags.c_contiguous
-                                else np.ascontiguousarray(actions, dtype=float), active, self.plant_fpar,
+        status = core.core_step(np.ascontiguousarray(actions, dtype=float), active, self.plant_fpar,
                                 self.model_fpar, self.ipar, self.D, self.free, self.angle_row, self.joints, self.base,
                                 self.flex, self.tip_v, self.inv_length, self.q, self.qd, self.p, self.tgt, self.con,
                                 self.cap, self.ws, self.ms, self.tau_b, self.last_tau_b, self.tau_applied,

@@ -54,13 +54,17 @@ DEFAULT_TARGET_VELOCITY_RANGE_M_S = 0.0
 DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S = (0.0, 0.0)
 
 
-def _scale_range(name: str, value) -> tuple[float, float]:
+def _pair_range(name: str, value, what: str = "positive factors", zero_allowed: bool = False,
+                unit: str = "") -> tuple[float, float]:
+    """(low, high) of a range kwarg: finite, low <= high, low > 0 (or >= 0 with ``zero_allowed``)."""
+    units = f" [{unit}]" if unit else ""
     try:
         lo, hi = (float(v) for v in value)
     except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high) of positive factors, got {value!r}") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo <= hi):
-        raise ValueError(f"{name} must satisfy 0 < low <= high (finite), got {value!r}")
+        raise ValueError(f"{name} must be a pair (low, high) of {what}{units}, got {value!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and (0 <= lo if zero_allowed else 0 < lo) and lo <= hi):
+        raise ValueError(f"{name} must satisfy 0 {'<=' if zero_allowed else '<'} low <= high (finite){units}, "
+                         f"got {value!r}")
     return lo, hi
 
 
@@ -74,16 +78,6 @@ def _half_widths(value, name: str = "target_position_range_m", unit: str = "m") 
     if arr.shape != (2,) or not np.all(np.isfinite(arr)) or np.any(arr < 0):
         raise ValueError(f"{name} must be a half-width >= 0 [{unit}] or a pair (x, y) of them, got {value!r}")
     return float(arr[0]), float(arr[1])
-
-
-def _rate_range(name: str, value) -> tuple[float, float]:
-    try:
-        lo, hi = (float(v) for v in value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a pair (low, high) of rates >= 0 [rad/s], got {value!r}") from None
-    if not (np.isfinite(lo) and np.isfinite(hi) and 0 <= lo <= hi):
-        raise ValueError(f"{name} must satisfy 0 <= low <= high (finite) [rad/s], got {value!r}")
-    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -102,9 +96,10 @@ class RandomizationRanges:
         object.__setattr__(self, "target_velocity_range_m_s",
                            _half_widths(self.target_velocity_range_m_s, "target_velocity_range_m_s", "m/s"))
         object.__setattr__(self, "target_spin_rate_range_rad_s",
-                           _rate_range("target_spin_rate_range_rad_s", self.target_spin_rate_range_rad_s))
+                           _pair_range("target_spin_rate_range_rad_s", self.target_spin_rate_range_rad_s,
+                                       "rates >= 0", zero_allowed=True, unit="rad/s"))
         for name in ("target_mass_scale_range", "link_stiffness_scale_range", "tip_mass_scale_range"):
-            object.__setattr__(self, name, _scale_range(name, getattr(self, name)))
+            object.__setattr__(self, name, _pair_range(name, getattr(self, name)))
 
 
 @dataclass(frozen=True)

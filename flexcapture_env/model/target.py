@@ -44,6 +44,9 @@ class TargetBody:
     def handle_point(self) -> np.ndarray:
         """The handle's position (x, y) [m]: com + R(theta) handle_offset (scalar math: every step)."""
         x, y, theta = self.pose
+        return self._handle_of(x, y, theta)
+
+    def _handle_of(self, x: float, y: float, theta: float) -> np.ndarray:
         ox, oy = self.config.handle_offset_m
         c, s = math.cos(theta), math.sin(theta)
         return np.array([x + (c * ox - s * oy), y + (s * ox + c * oy)])
@@ -57,9 +60,7 @@ class TargetBody:
         """Where the handle will be after coasting for t [s] (no force: the centre of mass moves on
         a straight line, the body turns about it at its spin rate) [m]."""
         x, y, theta = self.pose + t * self.velocity
-        ox, oy = self.config.handle_offset_m
-        c, s = math.cos(theta), math.sin(theta)
-        return np.array([x + (c * ox - s * oy), y + (s * ox + c * oy)])
+        return self._handle_of(x, y, theta)
 
     def point_velocity(self, point: np.ndarray) -> np.ndarray:
         """Velocity (x, y) [m/s] of the body point at ``point``: v + omega E (point - com)."""
