@@ -10,12 +10,20 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    plus ``contact_overlap_m`` - knots, free-floating inverse
    kinematics, joint reference (``planning.plan_capture_trajectory``, ``mission.plan_mode``).
    A moving target is intercepted: the handle is predicted where it will be at the end of the
-   approach, coasting (``TargetBody.handle_point_at``), and the approach's duration (its length
-   over ``approach_speed_m_s``) and the aim point are iterated to a fixed point (to
-   ``INTERCEPT_TOL_S``). The baseline gives up - ``ValueError`` before the mission starts - when
-   the iteration does not settle (the handle runs away faster than the approach closes in) or
-   the predicted handle is out of the arm's reach (the planner's check). A target at rest is
-   planned exactly as before.
+   approach, coasting (``TargetBody.handle_point_at``), and the capture time is the earliest T at
+   which the approach to that aim point takes no longer than T at ``approach_speed_m_s``, i.e.
+   the first root of f(T) = travel(T) / v - T (``_intercept``: a scan in ``INTERCEPT_SCAN_STEP_S``,
+   then Brent's method to ``INTERCEPT_TOL_S``). A root exists before the horizon
+   T_max = D / (v - d): the aim moves at most d T + 2 |handle offset| (drift d, plus the handle's
+   circle, and the aim's offset from the handle turning), so travel(T) <= D + d T with D the
+   handle's distance now plus those sweeps. The earliest root
+   is the first time the spinning handle comes round within reach of the approach, also for a
+   handle that moves faster than the approach. Where that aim is out of the arm's reach (the
+   planner's check), later capture times of a spinning target are tried, every
+   ``INTERCEPT_RETRY_ANGLE_RAD`` of its turn over one turn, each reached in time at the approach
+   speed or slower, for at most ``INTERCEPT_MAX_WAIT_S``. The baseline gives up - ``ValueError``
+   before the mission starts - when the target drifts at least as fast as the approach (d >= v:
+   no bound on the intercept) or no aim of that turn is within reach. A target at rest is planned exactly as before.
 3. ``APPROACH``: computed torque (eq. 7-14) tracks the joint reference.
 4. ``CAPTURE`` (phase 4), from a gripper-handle gap below ``capture_switch_gap_m`` (or the end of
    the plan): the hand impedance law (eq. 15-18) about the rest of the planned hand path (so
@@ -38,10 +46,12 @@ Use: ``m = CaptureMission(config)``; ``while not m.finished: m.apply(m.baseline_
 """
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import IntEnum
 
 import numpy as np
+from scipy.optimize import brentq
 
 from flexcapture_env.config import Config
 from flexcapture_env.control import CaptureController, ComputedTorqueController, StabilizationController
@@ -58,10 +68,34 @@ TIMEOUT, NOT_STABILISED = "timeout", "not_stabilised"
 MISSION_FAILURE_CODES = (*WORLD_FAILURE_CODES, TIMEOUT, NOT_STABILISED)
 #: the shortest planned approach [s]
 MIN_APPROACH_S = 0.5
-#: intercept of a moving target: the approach duration's fixed point to this [s], in at most so
-#: many iterations (each contracts by the handle's speed along the approach over the approach speed)
+#: intercept of a moving target (``CaptureMission._intercept``): the capture time to this [s]
 INTERCEPT_TOL_S = 1e-6
-INTERCEPT_MAX_ITERATIONS = 50
+#: the scan for the first root of f(T) = travel(T) / v - T [s]: f changes by at most
+#: (handle speed / v + 1) per second (0.09 m/s at the tumbling id's top spin, 0.35 m from the centre
+#: of mass, over 0.05 m/s: 2.8 /s), so a dip of f below zero narrower than this step (a grazing
+#: pass of the handle, < 0.14 s of approach time) may be passed over for the next root
+INTERCEPT_SCAN_STEP_S = 0.05
+#: a spinning target's earliest intercept out of the arm's reach: the later capture times tried,
+#: this much of the target's turn apart [rad] (36 per turn; each try is one plan, ~10 ms), for
+#: at most one turn and at most this long after the earliest [s] (one turn at 9 deg/s: the
+#: handle comes round to every point of its circle; at slower spin it moves the less)
+INTERCEPT_RETRY_ANGLE_RAD = np.deg2rad(10.0)
+INTERCEPT_MAX_WAIT_S = 40.0
+
+
+def intercept_horizon_s(config: Config, distance_m: float, drift_m_s: float) -> float:
+    """T_max [s]: a bound on the capture time of a target whose handle is ``distance_m`` from the
+    hand and whose centre of mass drifts at ``drift_m_s`` (< the approach speed v): the aim moves
+    at most drift T plus the handle's circle plus the aim's offset from the handle (gripper and
+    handle radii less the overlap) turning with the approach, so the approach reaches it by
+    (distance + those sweeps) / (v - drift) (module docstring). The earliest intercept lies
+    within it; the later ones the baseline tries, within ``INTERCEPT_MAX_WAIT_S`` after that."""
+    v = config.mission.approach_speed_m_s
+    if drift_m_s >= v:
+        return float("inf")
+    reach = config.contact.gripper_radius_m + config.target.handle_radius_m
+    sweep = 2.0 * (float(np.hypot(*config.target.handle_offset_m)) + abs(reach - config.mission.contact_overlap_m))
+    return max((distance_m + sweep) / (v - drift_m_s), MIN_APPROACH_S)
 
 
 class Phase(IntEnum):
@@ -150,21 +184,63 @@ class CaptureMission:
         travel = float(np.hypot(*(capture_point - hand0)))
         return capture_point, max(travel / self.settings.approach_speed_m_s, MIN_APPROACH_S)
 
+    def _intercepts(self, hand0: np.ndarray) -> Iterator[tuple[np.ndarray, float]]:
+        """(capture point, approach duration [s]) of a moving target, best first: the earliest
+        capture time T whose aim at the coasting handle the approach reaches by T, then for a
+        spinning target later capture times every ``INTERCEPT_RETRY_ANGLE_RAD`` of its turn (over
+        one turn, at most ``INTERCEPT_MAX_WAIT_S``) whose aim the approach reaches in time (module
+        docstring)."""
+        v = self.settings.approach_speed_m_s
+        drift = float(np.hypot(*self.target.velocity[:2]))
+        if drift >= v:
+            raise ValueError(f"no intercept: the target drifts at {drift:.4g} m/s, at least the approach speed "
+                             f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
+
+        def late(t: float) -> float:  # f(T): > 0 while the aim at T needs longer than T
+            return self._aim(self.target.handle_point_at(t), hand0)[1] - t
+
+        horizon = intercept_horizon_s(self.config, float(np.hypot(*(self.target.handle_point() - hand0))), drift)
+        t0, f0 = MIN_APPROACH_S, late(MIN_APPROACH_S)
+        while f0 > 0.0:
+            t1 = t0 + INTERCEPT_SCAN_STEP_S
+            if t1 > horizon + INTERCEPT_SCAN_STEP_S:  # cannot happen (f(horizon) <= 0); guards a bug
+                raise RuntimeError(f"intercept scan passed its horizon {horizon:.4g} s without a root")
+            f1 = late(t1)
+            if f1 <= 0.0:
+                t0 = brentq(late, t0, t1, xtol=INTERCEPT_TOL_S, rtol=4 * np.finfo(float).eps)
+                break
+            t0, f0 = t1, f1
+        yield self._aim(self.target.handle_point_at(t0), hand0)
+        omega = abs(float(self.target.velocity[2]))
+        if omega == 0.0:  # a drifting target: a later aim only lies farther along the drift
+            return
+        step = INTERCEPT_RETRY_ANGLE_RAD / omega
+        for k in range(1, int(2.0 * np.pi / INTERCEPT_RETRY_ANGLE_RAD) + 1):  # one turn of the target
+            t = t0 + k * step
+            if t > t0 + INTERCEPT_MAX_WAIT_S:
+                return
+            aim, needed = self._aim(self.target.handle_point_at(t), hand0)
+            if needed <= t:  # reachable by t at the approach speed: arrive at t, a little slower
+                yield aim, t
+
     def _plan_and_build(self, q0: np.ndarray) -> None:
         hand0 = self.plant.end_effector(q0)[:2]
-        self.capture_point, duration = self._aim(self.target.handle_point(), hand0)  # phase 1: observation
-        if self.target.moving:  # intercept: aim where the handle will be at the end of the approach
-            for _ in range(INTERCEPT_MAX_ITERATIONS):
-                self.capture_point, new = self._aim(self.target.handle_point_at(duration), hand0)
-                settled = abs(new - duration) <= INTERCEPT_TOL_S
-                duration = new
-                if settled:
+        if not self.target.moving:  # phase 1: observation
+            self.capture_point, duration = self._aim(self.target.handle_point(), hand0)
+            self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration,
+                                                mode=self.settings.plan_mode)
+        else:  # intercept: aim where the handle will be at the end of the approach
+            first: ValueError | None = None
+            for aim, duration in self._intercepts(hand0):
+                try:
+                    self.plan = plan_capture_trajectory(self.model, q0, aim, duration, mode=self.settings.plan_mode)
+                    self.capture_point = aim
                     break
+                except ValueError as err:  # this aim is out of reach: try the handle further round
+                    first = first or err
             else:
-                raise ValueError(f"no intercept: the target's handle runs away faster than the approach "
-                                 f"({self.settings.approach_speed_m_s:g} m/s) closes in; the baseline gives up")
-        self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration,
-                                            mode=self.settings.plan_mode)
+                raise ValueError(f"no intercept within reach over one turn of the target; the baseline gives "
+                                 f"up (the earliest intercept: {first})") from first
         self.tracking = ComputedTorqueController.from_config(self.config, self.plan.joint_reference, model=self.model)
         # the impedance law follows the rest of the planned hand path (same approach speed as tracking)
         self.capture = CaptureController.from_config(self.config, self.plan.cartesian_reference, model=self.model)

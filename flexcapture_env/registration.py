@@ -46,19 +46,31 @@ itself at each episode's own time limit, with the end-of-episode metrics. Both i
 """
 from __future__ import annotations
 
+import math
+
 import gymnasium
 
 ENTRY_POINT = "flexcapture_env.envs.capture_env:FlexCaptureEnv"
 VECTOR_ENTRY_POINT = "flexcapture_env.envs.vector_env:FlexCaptureVectorEnv"
 #: id -> config name
-ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2link"}
+ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2link",
+               "FlexCaptureTumbling-v0": "three_link"}
+#: FlexCaptureTumbling-v0's target motion (module docstring): spin magnitude [rad/s] (random sign),
+#: drift half-width per axis [m/s]
+TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(15.0))
+TUMBLING_VELOCITY_RANGE_M_S = 0.002
+_THREE_LINK_SETTINGS = {"three_link": {
+    "integrator": "midpoint", "physics_dt_s": 0.0025,
+    "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}}
 #: id -> registered kwargs besides the config (module docstring): the id's settings for its own
 #: config only (``config_defaults``), so a ``config=`` kwarg gets that config's step and scales
 ENV_KWARGS = {
-    "FlexCapture-v0": {"config_defaults": {"three_link": {
-        "integrator": "midpoint", "physics_dt_s": 0.0025,
-        "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}}},
+    "FlexCapture-v0": {"config_defaults": _THREE_LINK_SETTINGS},
     "FlexCapturePaper-v0": {},
+    "FlexCaptureTumbling-v0": {"config_defaults": _THREE_LINK_SETTINGS,
+                               "target_spin_rate_range_rad_s": TUMBLING_SPIN_RATE_RANGE_RAD_S,
+                               "target_velocity_range_m_s": TUMBLING_VELOCITY_RANGE_M_S,
+                               "observe_target_motion": True},
 }
 
 
@@ -72,7 +84,7 @@ def registered_max_episode_steps(env_id: str) -> int:
 
 
 def register_envs() -> None:
-    """Register ``FlexCapture-v0`` and ``FlexCapturePaper-v0`` (idempotent)."""
+    """Register ``FlexCapture-v0``, ``FlexCapturePaper-v0`` and ``FlexCaptureTumbling-v0`` (idempotent)."""
     for env_id, config in ENV_CONFIGS.items():
         if env_id in gymnasium.registry:
             continue

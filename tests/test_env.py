@@ -21,7 +21,7 @@ from flexcapture_env.registration import ENV_CONFIGS, ENV_KWARGS, register_envs
 
 register_envs()
 
-IDS = ("FlexCapture-v0", "FlexCapturePaper-v0")
+IDS = ("FlexCapture-v0", "FlexCapturePaper-v0", "FlexCaptureTumbling-v0")
 METRIC_KEYS = ("is_success", "peak_impact_force_N", "max_base_attitude_dev_rad", "base_position_drift_m",
                "tracking_rms_m", "residual_vibration_J", "capture_time_s", "control_effort_N2m2s", "duration_s",
                "impulse_Ns")
@@ -752,3 +752,46 @@ def test_target_motion_entries_follow_the_coasting_target():
         assert raw[sl["target_attitude"]][0] == pytest.approx(0.02 * k * period, rel=1e-6)
     for (h0, _), (_, v1), (h2, _) in zip(handles, handles[1:], handles[2:]):
         np.testing.assert_allclose((h2 - h0) / (2 * period), v1, rtol=0, atol=1e-6)
+
+
+# ------------------------------------------------------------------------------ FlexCaptureTumbling-v0
+def _baseline_episode(env, seed: int) -> dict:
+    env.reset(seed=seed)
+    while True:
+        _, _, terminated, truncated, info = env.step(zeros(env))
+        if terminated or truncated:
+            return info
+
+
+def test_tumbling_id_at_rest_reproduces_flexcapture_v0():
+    """Issue 13, acceptance 2: ``FlexCaptureTumbling-v0`` with its motion ranges at zero draws the
+    same episodes as ``FlexCapture-v0`` from the same seeds (the motion draws come last and take
+    nothing at zero), and the zero-residual baseline ends them with the same metrics, to 1e-9
+    (seeds 0..19); only the observation differs, by the target-motion entries."""
+    still = make("FlexCaptureTumbling-v0", target_spin_rate_range_rad_s=(0.0, 0.0), target_velocity_range_m_s=0.0)
+    static = make("FlexCapture-v0")
+    assert still.observation_space.shape[0] == static.observation_space.shape[0] + 4
+    for seed in range(20):
+        a, b = _baseline_episode(still, seed), _baseline_episode(static, seed)
+        assert a["episode_parameters"] == b["episode_parameters"]
+        assert a["failure"] == b["failure"] and a["is_success"] == b["is_success"]
+        for key in METRIC_KEYS[1:]:
+            assert a[key] == pytest.approx(b[key], rel=1e-9, abs=1e-12), (seed, key)
+
+
+def test_tumbling_id_draws_a_drifting_spinning_target_and_observes_it():
+    """The registered ranges: spin magnitude in [0, 15 deg/s] of either sign, drift within
+    +-2 mm/s per axis; the observation carries the target's motion (docstring)."""
+    from flexcapture_env.registration import TUMBLING_SPIN_RATE_RANGE_RAD_S, TUMBLING_VELOCITY_RANGE_M_S
+
+    env = make("FlexCaptureTumbling-v0")
+    assert TUMBLING_SPIN_RATE_RANGE_RAD_S == pytest.approx((0.0, np.deg2rad(15.0)), rel=1e-15)
+    assert set(env.unwrapped.layout.slices) >= {"target_attitude", "handle_velocity", "target_spin_rate"}
+    spins = []
+    for seed in range(10):
+        _, info = env.reset(seed=seed)
+        p = info["episode_parameters"]
+        assert max(abs(v) for v in p["target_velocity_m_s"]) <= TUMBLING_VELOCITY_RANGE_M_S
+        assert abs(p["target_spin_rate_rad_s"]) <= TUMBLING_SPIN_RATE_RANGE_RAD_S[1]
+        spins.append(p["target_spin_rate_rad_s"])
+    assert min(spins) < 0 < max(spins) and max(np.abs(spins)) > np.deg2rad(5.0)

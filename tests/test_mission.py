@@ -9,6 +9,8 @@ import pytest
 from agents.cli import main
 from flexcapture_env import load_config
 from flexcapture_env.mission import (
+    INTERCEPT_RETRY_ANGLE_RAD,
+    MIN_APPROACH_S,
     MISSION_FAILURE_CODES,
     NOT_STABILISED,
     TIMEOUT,
@@ -174,3 +176,47 @@ def test_the_baseline_gives_up_on_a_target_it_cannot_intercept():
     cfg = load_config("three_link", overrides=FAST_STEP)
     with pytest.raises(ValueError, match="no intercept"):
         CaptureMission(cfg, target=_moving_target(cfg, -0.06, 0.04, 0.0))  # away from the hand
+
+
+def _needed_s(mission, t: float) -> float:
+    """The approach time [s] to the aim at the handle where it will be at t."""
+    hand0 = mission.history.hand[0]
+    return mission._aim(mission.target.handle_point_at(t), hand0)[1]
+
+
+def test_a_handle_faster_than_the_approach_is_met_at_the_earliest_capture_time():
+    """At 15 deg/s the handle (0.3 m from the centre of mass) moves at 0.079 m/s, faster than the
+    0.05 m/s approach, so the fixed point of the approach time does not attract; the intercept is
+    the first root of needed(T) - T: no earlier capture time is reachable in time (checked every
+    10 ms from the shortest approach), and at T the approach takes T."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    target = _moving_target(cfg, 0.0, 0.0, np.deg2rad(15.0))
+    mission = CaptureMission(cfg, target=target)
+    T = mission.plan.duration_s
+    assert T > 5.0  # the handle first runs away from the hand
+    assert _needed_s(mission, T) == pytest.approx(T, abs=1e-5)
+    earlier = np.arange(MIN_APPROACH_S, T - 1e-3, 0.01)
+    assert all(_needed_s(mission, t) > t for t in earlier)
+    np.testing.assert_allclose(mission.capture_point,
+                               mission._aim(target.handle_point_at(T), mission.history.hand[0])[0], atol=1e-12)
+
+
+def test_an_intercept_out_of_reach_waits_for_the_handle_to_come_round():
+    """At -12 deg/s the earliest intercept puts the handle out of the reactionless arm's reach (the
+    planner refuses it); the baseline takes the first later capture time, every 10 deg of the
+    target's turn, whose aim the planner accepts and the approach reaches in time."""
+    from flexcapture_env.planning import plan_capture_trajectory
+
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    target = _moving_target(cfg, 0.0, 0.0, np.deg2rad(-12.0))
+    mission = CaptureMission(cfg, target=target)
+    hand0 = mission.history.hand[0]
+    (first_aim, first_t), *_ = mission._intercepts(hand0)
+    with pytest.raises(ValueError, match="out of reach"):
+        plan_capture_trajectory(mission.model, mission.history.q[0], first_aim, first_t, mode=cfg.mission.plan_mode)
+    step = INTERCEPT_RETRY_ANGLE_RAD / np.deg2rad(12.0)
+    k = (mission.plan.duration_s - first_t) / step
+    assert k >= 1 and k == pytest.approx(round(k), abs=1e-9)
+    assert _needed_s(mission, mission.plan.duration_s) <= mission.plan.duration_s
+    np.testing.assert_allclose(mission.capture_point,
+                               mission._aim(target.handle_point_at(mission.plan.duration_s), hand0)[0], atol=1e-12)

@@ -4,7 +4,7 @@
 # small initial std exp(log_std_init) of the residual's full scale; reward normalisation only
 # (the env already scales the observations to order one).
 
-FlexCapture-v0:
+FlexCapture-v0: &three_link_ppo
   n_timesteps: !!float 3e5
   policy: MlpPolicy
   n_envs: 2
@@ -46,10 +46,13 @@ FlexCapturePaper-v0:
         zero_init_actor: true
         log_std_init: -2.0
 
+# the tumbling target (issue 13): FlexCapture-v0's settings, the same three_link robot and period
+FlexCaptureTumbling-v0: *three_link_ppo
+
 # flexcapture train's evaluation and checkpoint schedule [environment steps]. RL Zoo does not
 # read this section (its command line has --eval-freq, --eval-episodes and --save-freq).
 flexcapture_train:
-  FlexCapture-v0:
+  FlexCapture-v0: &three_link_schedule
     eval_freq: 20000
     eval_episodes: 10
     checkpoint_freq: 20000
@@ -57,3 +60,4 @@ flexcapture_train:
     eval_freq: 50000
     eval_episodes: 10
     checkpoint_freq: 50000
+  FlexCaptureTumbling-v0: *three_link_schedule

@@ -27,7 +27,7 @@
 # with residual_scale 0.2, or an attitude weight of 3000 at the old 0.05 rad scale, training
 # lost the captures.
 
-FlexCapture-v0:
+FlexCapture-v0: &three_link_sac
   n_timesteps: !!float 1e5
   policy: MlpPolicy
   policy_kwargs: "dict(net_arch=[256, 256])"
@@ -68,10 +68,13 @@ FlexCapturePaper-v0:
         log_std_init: -2.0
         actor_burn_in_steps: 10000
 
+# the tumbling target (issue 13): FlexCapture-v0's settings, the same three_link robot and period
+FlexCaptureTumbling-v0: *three_link_sac
+
 # flexcapture train's evaluation and checkpoint schedule [environment steps]. RL Zoo does not
 # read this section (its command line has --eval-freq, --eval-episodes and --save-freq).
 flexcapture_train:
-  FlexCapture-v0:
+  FlexCapture-v0: &three_link_schedule
     eval_freq: 10000
     eval_episodes: 10
     checkpoint_freq: 10000
@@ -79,3 +82,4 @@ flexcapture_train:
     eval_freq: 25000
     eval_episodes: 10
     checkpoint_freq: 25000
+  FlexCaptureTumbling-v0: *three_link_schedule

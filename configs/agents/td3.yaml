@@ -4,7 +4,7 @@
 # Gaussian exploration noise of 0.1 of the residual's full scale, the critic trains alone for
 # actor_burn_in_steps gradient steps before the actor moves.
 
-FlexCapture-v0:
+FlexCapture-v0: &three_link_td3
   n_timesteps: !!float 1e5
   policy: MlpPolicy
   policy_kwargs: "dict(net_arch=[256, 256])"
@@ -50,10 +50,13 @@ FlexCapturePaper-v0:
         zero_init_actor: true
         actor_burn_in_steps: 10000
 
+# the tumbling target (issue 13): FlexCapture-v0's settings, the same three_link robot and period
+FlexCaptureTumbling-v0: *three_link_td3
+
 # flexcapture train's evaluation and checkpoint schedule [environment steps]. RL Zoo does not
 # read this section (its command line has --eval-freq, --eval-episodes and --save-freq).
 flexcapture_train:
-  FlexCapture-v0:
+  FlexCapture-v0: &three_link_schedule
     eval_freq: 10000
     eval_episodes: 10
     checkpoint_freq: 10000
@@ -61,3 +64,4 @@ flexcapture_train:
     eval_freq: 25000
     eval_episodes: 10
     checkpoint_freq: 25000
+  FlexCaptureTumbling-v0: *three_link_schedule

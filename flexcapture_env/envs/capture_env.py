@@ -35,7 +35,14 @@ from flexcapture_env.envs.randomization import (
     RandomizationRanges,
 )
 from flexcapture_env.envs.rewards import COL, INPUTS, RewardFunction
-from flexcapture_env.mission import MISSION_FAILURE_CODES, CaptureMission, Phase
+from flexcapture_env.mission import (
+    INTERCEPT_MAX_WAIT_S,
+    MIN_APPROACH_S,
+    MISSION_FAILURE_CODES,
+    CaptureMission,
+    Phase,
+    intercept_horizon_s,
+)
 from flexcapture_env.naming import quote_with_hints
 from flexcapture_env.sim.capture import ContactTooStiff
 from flexcapture_env.sim.stepper import INTEGRATORS, SimulationDiverged
@@ -221,24 +228,38 @@ def rigid_hand_start(config: Config) -> np.ndarray:
     return p
 
 
-def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0)) -> float:
+def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0), ranges: RandomizationRanges | None = None) -> float:
     """Upper bound of ``CaptureMission.time_limit_s`` over the handle box (the planned duration
-    from the hand's start to the farthest corner, plus capture timeout and stabilisation)."""
+    from the hand's start to the farthest corner, plus capture timeout and stabilisation); with
+    ``ranges`` of a moving target, the latest intercept at the fastest drift
+    (``mission.intercept_horizon_s`` plus ``INTERCEPT_MAX_WAIT_S``) where that is longer."""
     m = config.mission
     hand0 = rigid_hand_start(config)
     half = np.broadcast_to(np.asarray(position_range_m, dtype=float), (2,))
     centre = np.asarray(config.target.handle_position_m, dtype=float)
     c = abs(config.contact.gripper_radius_m + config.target.handle_radius_m - m.contact_overlap_m)
     far = max(float(np.hypot(*(centre + np.array([sx, sy]) * half - hand0))) for sx in (-1, 1) for sy in (-1, 1))
-    return max((far + c) / m.approach_speed_m_s, 0.5) + m.capture_timeout_s + m.stabilise_duration_s
+    approach = max((far + c) / m.approach_speed_m_s, MIN_APPROACH_S)
+    moving = ranges is not None and (max(ranges.target_velocity_range_m_s) > 0.0
+                                     or ranges.target_spin_rate_range_rad_s[1] > 0.0)
+    if moving:
+        drift = float(np.hypot(*ranges.target_velocity_range_m_s))
+        if drift >= m.approach_speed_m_s:
+            raise ValueError(f"{config.source}: target_velocity_range_m_s {ranges.target_velocity_range_m_s} allows "
+                             f"a drift of {drift:.4g} m/s, at least the approach speed {m.approach_speed_m_s:g} m/s: "
+                             f"the baseline would give up on such targets (no bounded intercept); narrow the range")
+        approach = max(approach, intercept_horizon_s(config, far, drift) + INTERCEPT_MAX_WAIT_S)
+    return approach + m.capture_timeout_s + m.stabilise_duration_s
 
 
 def max_episode_steps_for(options: EnvOptions | None = None, **kwargs) -> int:
     """Steps that cover the longest episode of these options (for the registered TimeLimit)."""
     opts = options if options is not None else EnvOptions.from_kwargs(kwargs)
     cfg = opts.resolve_config()
-    half = opts.ranges().target_position_range_m if opts.randomize else (0.0, 0.0)
-    return int(math.ceil(time_limit_bound_s(cfg, half) / cfg.mission.control_period_s)) + 1
+    ranges = opts.ranges()
+    half = ranges.target_position_range_m if opts.randomize else (0.0, 0.0)
+    bound = time_limit_bound_s(cfg, half, ranges if opts.randomize else None)
+    return int(math.ceil(bound / cfg.mission.control_period_s)) + 1
 
 
 # ------------------------------------------------------------------------------ the per-robot core
