@@ -28,7 +28,8 @@ default integrator and step against the AVF at 0.5 ms over ``--episodes`` (20) s
 NaN counts, episode ends and their resets, RSS over the run.
 
 Run: ``python benchmarks/bench_env.py`` / ``... --success-rate`` / ``... --physics-step`` /
-``... --soak 1000000``.
+``... --soak 1000000``; ``--env FlexCaptureTumbling-v0`` measures that id instead (issue 13,
+acceptance 5).
 """
 from __future__ import annotations
 
@@ -367,11 +368,15 @@ def main() -> None:
                         help="the default integrator's baseline metrics against the AVF at 0.5 ms instead")
     parser.add_argument("--episodes", type=int, default=None,
                         help="100 (success rate) / 10 (physics step) / 20 (integrator study)")
+    parser.add_argument("--env", default=ENV_ID, help=f"the env id to measure (default {ENV_ID}; e.g. "
+                        "FlexCaptureTumbling-v0)")
     parser.add_argument("--workers", type=int, default=2)
     parser.add_argument("--quick", action="store_true", help="shorter throughput runs")
     parser.add_argument("--soak", type=int, default=None, metavar="ROBOT_STEPS",
                         help="soak the 256-robot vector env with random actions for ROBOT_STEPS robot-steps")
     args = parser.parse_args()
+    global ENV_ID
+    ENV_ID = args.env  # read at call time by every mode (worker processes fork with it)
     if args.success_rate:
         success_rate(args.episodes or 100, args.workers)
     elif args.physics_step:

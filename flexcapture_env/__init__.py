@@ -4,7 +4,8 @@ Layers, each depending only on the ones before it:
 ``config`` -> ``model`` (beam elements, equations of motion, compiled kernel, contact,
 target) -> ``sim`` (time integration, robot + target world) -> ``planning`` and ``control``
 (the paper's planner and controllers, the mission) -> ``envs`` (Gymnasium). Importing the
-package registers ``FlexCapture-v0`` and ``FlexCapturePaper-v0`` with Gymnasium.
+package registers ``FlexCapture-v0``, ``FlexCapturePaper-v0`` and ``FlexCaptureTumbling-v0`` with
+Gymnasium.
 """
 from flexcapture_env.config import ConfigError, load_config
 from flexcapture_env.model import FlexibleSpaceRobot

@@ -31,6 +31,21 @@ interpreter (the ``module:`` prefix imports the package first).
   (its undamped 23 Hz link mode under the printed base inertia reacts to the step: at 2 ms one
   of 10 randomised seeds that fails at 1 ms captures, and the base attitude and the control
   effort differ by up to 18 % and 98 %).
+* ``FlexCaptureTumbling-v0``: the non-cooperative task (issue 13): ``FlexCapture-v0``'s config,
+  physics and scales (the same ``config_defaults``), the target's spin magnitude uniform in
+  [0, 15 deg/s] (``TUMBLING_SPIN_RATE_RANGE_RAD_S``, random sign), its drift uniform within
+  +-2 mm/s per axis (``TUMBLING_VELOCITY_RANGE_M_S``), ``observe_target_motion=True``. The ranges
+  were chosen on the baseline's curve (``python benchmarks/spin_sweep.py --task-episodes 100``,
+  40 seeds per rate): captured 100 % from 0 to 1.5 deg/s (the lowest tenth of the range), 95-100 %
+  to 5 deg/s, then falling to 85 % at 10 and 57.5 % at 15 deg/s, where the links deflect 12.3 mm
+  at the tip (median max; 0.88 mm at rest), so the baseline succeeds often but not always (83 of
+  the id's first 100 episodes) and the hard end leaves room to learn. Beyond 15 deg/s the handle
+  (0.3 m from the centre of mass) moves at more than 1.6x the approach speed and the baseline
+  times out nearly always (none of 10 at 20 deg/s). The drift is kept small, so the spin sets
+  the difficulty: the intercept follows any drift below the approach speed (0.05 m/s), and at
+  15 deg/s the drift's size barely matters (seeds 0..19 with +-2, 5, 10 mm/s drawn per axis: 11,
+  17, 18 of 20 captured; which seeds fail is set by where the handle is on its circle). Its
+  TimeLimit covers the latest intercept (``capture_env.time_limit_bound_s``).
 
 The settings above belong to the id's own config (the ``config_defaults`` kwarg): with
 ``config="paper_2link"`` (or any other config) ``FlexCapture-v0`` takes that config's step, control

@@ -1,8 +1,9 @@
 """Gymnasium environments of FlexCapture.
 
 * :class:`FlexCaptureEnv` (``capture_env``): one robot, one env step per control period;
-  registered as ``FlexCapture-v0`` (``three_link``) and ``FlexCapturePaper-v0``
-  (``paper_2link``) by ``flexcapture_env.registration.register_envs``;
+  registered as ``FlexCapture-v0`` (``three_link``), ``FlexCapturePaper-v0`` (``paper_2link``)
+  and ``FlexCaptureTumbling-v0`` (``three_link``, a drifting, tumbling target) by
+  ``flexcapture_env.registration.register_envs``;
 * :class:`FlexCaptureVectorEnv` (``vector_env``): N robots as a native ``gymnasium.vector.VectorEnv``
   (``gym.make_vec(..., vectorization_mode="vector_entry_point")``).
 

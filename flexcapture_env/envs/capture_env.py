@@ -500,7 +500,8 @@ def check_action(action, shape: tuple[int, ...]) -> np.ndarray:
 
 # ------------------------------------------------------------------------------ the env
 class FlexCaptureEnv(gym.Env):
-    """A free-floating space robot with flexible links captures a target at rest (paper phases).
+    """A free-floating space robot with flexible links captures a target (paper phases): at rest
+    (``FlexCapture-v0``, ``FlexCapturePaper-v0``) or drifting and tumbling (``FlexCaptureTumbling-v0``).
 
     ## Description
     A rigid base satellite carries a planar serial arm of flexible Euler-Bernoulli links
@@ -512,6 +513,14 @@ class FlexCaptureEnv(gym.Env):
     (10 ms for ``three_link``, 2 ms for ``paper_2link``); the physics runs at ``physics_dt_s``
     under a zero-order hold. The policy acts on top of the baseline controller (residual RL) or
     alone (direct torques).
+
+    ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
+    ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
+    [0, 15 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
+    observed (``observe_target_motion=True``). The baseline intercepts the coasting handle
+    (``mission``); the faster the spin, the later and harder the capture: ``python
+    benchmarks/spin_sweep.py --task-episodes 100`` gives the curve (the README's "A tumbling
+    target").
 
     ## Action space
     ``Box(-1, 1, (n_joints,), float32)``; values outside [-1, 1] are clipped. With tau_b the
@@ -556,7 +565,10 @@ class FlexCaptureEnv(gym.Env):
     | next 2         | inertial velocity of the target's handle point       | m/s    | 0.05      |
     | last 1         | the target's spin rate                               | rad/s  | 0.05      |
 
-    (n = 3 joints: 34 entries, 38 with the target's motion; n = 2: 29.) The scales are ``observation.SCALES``;
+    (n = 3 joints: 34 entries, 38 with the target's motion - ``FlexCaptureTumbling-v0``; n = 2:
+    29.) The relative pose of the handle is entries "target handle minus hand position" and the
+    target angle; before the grasp the handle velocity is the target's point velocity
+    v + omega x r, so a policy sees the handle's motion and the spin. The scales are ``observation.SCALES``;
     ``observation_scales`` overrides some of them (``FlexCapture-v0`` is registered with
     base_attitude 2e-3 rad and base_rate 5e-3 rad/s for three_link, its own baseline excursions; see
     ``flexcapture_env.registration``). ``obs_noise_std`` adds Gaussian noise of that std
@@ -649,6 +661,8 @@ class FlexCaptureEnv(gym.Env):
       cost per period. Results made before reproduce with ``integrator="avf",
       physics_dt_s=0.005``. The target-motion kwargs and ``observe_target_motion`` are new and
       off by default (the same episodes).
+    * ``FlexCaptureTumbling-v0`` (2026-12-16, new): the tumbling target above; with its motion
+      ranges at zero it reproduces ``FlexCapture-v0``'s baseline episodes (test).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
