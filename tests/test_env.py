@@ -795,3 +795,25 @@ def test_tumbling_id_draws_a_drifting_spinning_target_and_observes_it():
         assert abs(p["target_spin_rate_rad_s"]) <= TUMBLING_SPIN_RATE_RANGE_RAD_S[1]
         spins.append(p["target_spin_rate_rad_s"])
     assert min(spins) < 0 < max(spins) and max(np.abs(spins)) > np.deg2rad(5.0)
+
+
+def test_tumbling_time_limit_covers_an_intercept_that_waits():
+    """At 15 deg/s the intercept may wait for the handle to come round (later capture times,
+    ``mission.INTERCEPT_MAX_WAIT_S``); the registered TimeLimit still covers that mission."""
+    env = make("FlexCaptureTumbling-v0")
+    period = env.unwrapped.config.mission.control_period_s
+    longest, waited = 0.0, 0
+    for seed in range(8):
+        for sign in (1.0, -1.0):
+            _, info = env.reset(seed=seed)
+            options = {**info["episode_parameters"], "target_spin_rate_rad_s": sign * np.deg2rad(15.0)}
+            try:
+                env.reset(seed=seed, options=options)
+            except ValueError:  # given up: nothing to cover
+                continue
+            mission = env.unwrapped.mission
+            _, earliest_s = next(mission._intercepts(mission.history.hand[0]))
+            waited += mission.plan.duration_s > earliest_s + 1e-9
+            longest = max(longest, mission.time_limit_s)
+    assert waited >= 1
+    assert int(np.ceil(longest / period)) <= env.spec.max_episode_steps
