@@ -19,7 +19,7 @@ Episodes the baseline gives up on before they start (``CaptureMission``: no inte
 reach) count as failures ``gave_up`` in the sweep; the env itself redraws such a target, so the
 task's episodes are all planned ones.
 
-Run: ``python benchmarks/spin_sweep.py --task-episodes 100`` (0 .. 15 deg/s, 40 seeds each, ~3 min
+Run: ``python benchmarks/spin_sweep.py --task-episodes 100`` (0 .. 15 deg/s, 40 seeds each, ~5 min
 here); ``--env FlexCapture-v0 --spins-deg-s 0 0.5 1 2 --episodes 20 --velocity 0.001,0``.
 """
 from __future__ import annotations

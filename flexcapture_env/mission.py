@@ -3,8 +3,10 @@
 Phases (paper section II.E) and what drives the joints in each, one decision per control period
 (``mission.control_period_s``, zero-order hold over the physics steps):
 
-1. ``OBSERVE`` (t = 0): read the target's handle position and motion (the telescope of phase 1;
-   the baseline's sensors are exact).
+1. ``OBSERVE`` (t = 0): read the target's handle position and motion (the telescope of phase 1):
+   exactly by default, or as ``aimed``, the target estimated from noisy tracking measurements
+   (``planning.target_estimation``; the env's ``target_tracking_noise``). The plan aims at
+   what phase 1 saw; the world moves the true target.
 2. plan (instantly, phases 2-3): a trigonometric-spline hand path from the hand's start to the
    capture point - the handle, less the gripper and handle radii along the approach direction,
    plus ``contact_overlap_m`` - knots, free-floating inverse
@@ -145,10 +147,13 @@ class CaptureMission:
     :param target: the target (default: at rest where the config puts it).
     :param plant: the true robot (default: built from the config).
     :param model: the controllers' model (default: ``estimated_model(config)``).
+    :param aimed: the target as phase 1 observed it, which the plan aims at (default: the true
+        target, exact sensors; ``planning.target_estimation.estimate_target`` for noisy ones).
     """
 
     def __init__(self, config: Config, target: TargetBody | None = None,
-                 plant: FlexibleSpaceRobot | None = None, model: FlexibleSpaceRobot | None = None):
+                 plant: FlexibleSpaceRobot | None = None, model: FlexibleSpaceRobot | None = None,
+                 aimed: TargetBody | None = None):
         if config.control is None or config.target is None:
             raise ValueError(f"{config.source}: the mission needs the 'control' and 'target' sections")
         self.config = config
@@ -156,6 +161,7 @@ class CaptureMission:
         self.plant = plant if plant is not None else FlexibleSpaceRobot(config)
         self.model = model if model is not None else estimated_model(config)
         self.target = target if target is not None else TargetBody.at_rest(config.target)
+        self.aimed = aimed if aimed is not None else self.target
         dt = config.simulation.dt_s
         self.n_sub = int(round(self.settings.control_period_s / dt))
         if self.n_sub < 1 or abs(self.n_sub * dt - self.settings.control_period_s) > 1e-9:
@@ -191,15 +197,15 @@ class CaptureMission:
         one turn, at most ``INTERCEPT_MAX_WAIT_S``) whose aim the approach reaches in time (module
         docstring)."""
         v = self.settings.approach_speed_m_s
-        drift = float(np.hypot(*self.target.velocity[:2]))
+        drift = float(np.hypot(*self.aimed.velocity[:2]))
         if drift >= v:
             raise ValueError(f"no intercept: the target drifts at {drift:.4g} m/s, at least the approach speed "
                              f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
 
         def late(t: float) -> float:  # f(T): > 0 while the aim at T needs longer than T
-            return self._aim(self.target.handle_point_at(t), hand0)[1] - t
+            return self._aim(self.aimed.handle_point_at(t), hand0)[1] - t
 
-        horizon = intercept_horizon_s(self.config, float(np.hypot(*(self.target.handle_point() - hand0))), drift)
+        horizon = intercept_horizon_s(self.config, float(np.hypot(*(self.aimed.handle_point() - hand0))), drift)
         t0, f0 = MIN_APPROACH_S, late(MIN_APPROACH_S)
         while f0 > 0.0:
             t1 = t0 + INTERCEPT_SCAN_STEP_S
@@ -210,8 +216,8 @@ class CaptureMission:
                 t0 = brentq(late, t0, t1, xtol=INTERCEPT_TOL_S, rtol=4 * np.finfo(float).eps)
                 break
             t0, f0 = t1, f1
-        yield self._aim(self.target.handle_point_at(t0), hand0)
-        omega = abs(float(self.target.velocity[2]))
+        yield self._aim(self.aimed.handle_point_at(t0), hand0)
+        omega = abs(float(self.aimed.velocity[2]))
         if omega == 0.0:  # a drifting target: a later aim only lies farther along the drift
             return
         step = INTERCEPT_RETRY_ANGLE_RAD / omega
@@ -219,14 +225,14 @@ class CaptureMission:
             t = t0 + k * step
             if t > t0 + INTERCEPT_MAX_WAIT_S:
                 return
-            aim, needed = self._aim(self.target.handle_point_at(t), hand0)
+            aim, needed = self._aim(self.aimed.handle_point_at(t), hand0)
             if needed <= t:  # reachable by t at the approach speed: arrive at t, a little slower
                 yield aim, t
 
     def _plan_and_build(self, q0: np.ndarray) -> None:
         hand0 = self.plant.end_effector(q0)[:2]
-        if not self.target.moving:  # phase 1: observation
-            self.capture_point, duration = self._aim(self.target.handle_point(), hand0)
+        if not self.aimed.moving:  # phase 1: observation
+            self.capture_point, duration = self._aim(self.aimed.handle_point(), hand0)
             self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration,
                                                 mode=self.settings.plan_mode)
         else:  # intercept: aim where the handle will be at the end of the approach

@@ -34,12 +34,16 @@ interpreter (the ``module:`` prefix imports the package first).
 * ``FlexCaptureTumbling-v0``: the non-cooperative task (issue 13): ``FlexCapture-v0``'s config,
   physics and scales (the same ``config_defaults``), the target's spin magnitude uniform in
   [0, 15 deg/s] (``TUMBLING_SPIN_RATE_RANGE_RAD_S``, random sign), its drift uniform within
-  +-2 mm/s per axis (``TUMBLING_VELOCITY_RANGE_M_S``), ``observe_target_motion=True``. The ranges
+  +-2 mm/s per axis (``TUMBLING_VELOCITY_RANGE_M_S``), ``observe_target_motion=True``, and the
+  baseline plans on its phase-1 estimate of the target's motion, from pose samples with errors of
+  2 mm and 0.5 deg std (``TUMBLING_TRACKING_NOISE``; assumed, the class of a close-range stereo
+  camera; ``planning.target_estimation``: spin rate then known to 0.017 deg/s). The ranges
   were chosen on the baseline's curve (``python benchmarks/spin_sweep.py --task-episodes 100``,
-  40 seeds per rate): captured 100 % from 0 to 1.5 deg/s (the lowest tenth of the range), 95-100 %
-  to 5 deg/s, then falling to 85 % at 10 and 57.5 % at 15 deg/s, where the links deflect 12.3 mm
-  at the tip (median max; 0.88 mm at rest), so the baseline succeeds often but not always (83 of
-  the id's first 100 episodes) and the hard end leaves room to learn. Beyond 15 deg/s the handle
+  40 seeds per rate, with this tracker): captured 100 % from 0 to 1.5 deg/s (the lowest tenth
+  of the range), 95-100 % to 5 deg/s, then falling to 77.5 % at 10 and 62.5 % at 15 deg/s, where
+  the links deflect 12.2 mm at the tip (median max; 0.89 mm at rest), so the baseline succeeds
+  often but not always (88 of the id's first 100 episodes) and the hard end leaves room to
+  learn. Beyond 15 deg/s the handle
   (0.3 m from the centre of mass) moves at more than 1.6x the approach speed and the baseline
   times out nearly always (none of 10 at 20 deg/s). The drift is kept small, so the spin sets
   the difficulty: the intercept follows any drift below the approach speed (0.05 m/s), and at
@@ -74,6 +78,8 @@ ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2li
 #: drift half-width per axis [m/s]
 TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(15.0))
 TUMBLING_VELOCITY_RANGE_M_S = 0.002
+#: its baseline's phase-1 target tracker: position std [m], angle std [rad] (module docstring)
+TUMBLING_TRACKING_NOISE = (0.002, math.radians(0.5))
 _THREE_LINK_SETTINGS = {"three_link": {
     "integrator": "midpoint", "physics_dt_s": 0.0025,
     "observation_scales": {"base_attitude": 2.0e-3, "base_rate": 5.0e-3}}}
@@ -85,6 +91,7 @@ ENV_KWARGS = {
     "FlexCaptureTumbling-v0": {"config_defaults": _THREE_LINK_SETTINGS,
                                "target_spin_rate_range_rad_s": TUMBLING_SPIN_RATE_RANGE_RAD_S,
                                "target_velocity_range_m_s": TUMBLING_VELOCITY_RANGE_M_S,
+                               "target_tracking_noise": TUMBLING_TRACKING_NOISE,
                                "observe_target_motion": True},
 }
 

@@ -764,11 +764,13 @@ def _baseline_episode(env, seed: int) -> dict:
 
 
 def test_tumbling_id_at_rest_reproduces_flexcapture_v0():
-    """Issue 13, acceptance 2: ``FlexCaptureTumbling-v0`` with its motion ranges at zero draws the
-    same episodes as ``FlexCapture-v0`` from the same seeds (the motion draws come last and take
-    nothing at zero), and the zero-residual baseline ends them with the same metrics, to 1e-9
-    (seeds 0..19); only the observation differs, by the target-motion entries."""
-    still = make("FlexCaptureTumbling-v0", target_spin_rate_range_rad_s=(0.0, 0.0), target_velocity_range_m_s=0.0)
+    """Issue 13, acceptance 2: ``FlexCaptureTumbling-v0`` with its motion ranges at zero (and its
+    tracker exact, as the static task's) draws the same episodes as ``FlexCapture-v0`` from the
+    same seeds (the motion draws come last and take nothing at zero), and the zero-residual
+    baseline ends them with the same metrics, to 1e-9 (seeds 0..19); only the observation
+    differs, by the target-motion entries."""
+    still = make("FlexCaptureTumbling-v0", target_spin_rate_range_rad_s=(0.0, 0.0), target_velocity_range_m_s=0.0,
+                 target_tracking_noise=None)
     static = make("FlexCapture-v0")
     assert still.observation_space.shape[0] == static.observation_space.shape[0] + 4
     for seed in range(20):

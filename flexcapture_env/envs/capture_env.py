@@ -44,6 +44,7 @@ from flexcapture_env.mission import (
     intercept_horizon_s,
 )
 from flexcapture_env.naming import quote_with_hints
+from flexcapture_env.planning.target_estimation import TrackingSensor
 from flexcapture_env.sim.capture import ContactTooStiff
 from flexcapture_env.sim.stepper import INTEGRATORS, SimulationDiverged
 
@@ -94,6 +95,8 @@ class EnvOptions:
     target_velocity_range_m_s: object = DEFAULT_TARGET_VELOCITY_RANGE_M_S
     target_spin_rate_range_rad_s: tuple = DEFAULT_TARGET_SPIN_RATE_RANGE_RAD_S
     observe_target_motion: bool = False
+    #: the baseline's target tracker in phase 1: None (exact) or (position std [m], angle std [rad])
+    target_tracking_noise: object = None
     obs_noise_std: float | None = None
     observation_scales: Mapping | None = None
     render_mode: str | None = None
@@ -164,6 +167,7 @@ class EnvOptions:
             raise ValueError(f"randomize must be True or False, got {self.randomize!r}")
         if not isinstance(self.observe_target_motion, (bool, np.bool_)):
             raise ValueError(f"observe_target_motion must be True or False, got {self.observe_target_motion!r}")
+        self.tracking_sensor()  # validates target_tracking_noise
         if self.obs_noise_std is not None and not (isinstance(self.obs_noise_std, (int, float))
                                                    and np.isfinite(self.obs_noise_std) and self.obs_noise_std >= 0):
             raise ValueError(f"obs_noise_std must be None or a number >= 0, got {self.obs_noise_std!r}")
@@ -188,6 +192,17 @@ class EnvOptions:
         return RandomizationRanges(self.target_position_range_m, self.target_mass_scale_range,
                                    self.link_stiffness_scale_range, self.tip_mass_scale_range,
                                    self.target_velocity_range_m_s, self.target_spin_rate_range_rad_s)
+
+    def tracking_sensor(self) -> TrackingSensor | None:
+        """The baseline's phase-1 target tracker of ``target_tracking_noise`` (None: exact)."""
+        if self.target_tracking_noise is None:
+            return None
+        try:
+            position, angle = (float(v) for v in self.target_tracking_noise)
+            return TrackingSensor(position, angle)
+        except (TypeError, ValueError) as err:
+            raise ValueError(f"target_tracking_noise must be None (exact tracking) or (position std [m], angle std "
+                             f"[rad]), both >= 0, got {self.target_tracking_noise!r} ({err})") from None
 
     @property
     def noise_std(self) -> float:
@@ -275,7 +290,7 @@ class CaptureTask:
         self.layout = ObservationLayout.build(self.n_joints, self.limit, options.observation_scales,
                                               bool(options.observe_target_motion))
         self.model = estimated_model(self.config)
-        self.factory = MissionFactory(self.config, self.model)
+        self.factory = MissionFactory(self.config, self.model, options.tracking_sensor())
         self.ranges = options.ranges()
         self.period = self.config.mission.control_period_s
         self.handle_offset = np.asarray(self.config.target.handle_offset_m, dtype=float)
@@ -294,12 +309,12 @@ class CaptureTask:
             base.update({k: (float(v) if k in _SCALAR_RESET_OPTIONS else tuple(float(x) for x in np.ravel(v)))
                          for k, v in options.items()})
             self.params = EpisodeParameters(**base)
-            self.mission = self.factory.build(self.params)
+            self.mission = self.factory.build(self.params, rng)
         elif self.options.randomize:
             self.params, self.mission = self.factory.sample(rng, self.ranges)
         else:
             self.params = EpisodeParameters.nominal(self.config)
-            self.mission = self.factory.build(self.params)
+            self.mission = self.factory.build(self.params, rng)
         m = self.mission
         plant = m.plant
         if self._tip_v is None:
@@ -517,8 +532,9 @@ class FlexCaptureEnv(gym.Env):
     ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
     ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
     [0, 15 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
-    observed (``observe_target_motion=True``). The baseline intercepts the coasting handle
-    (``mission``); the faster the spin, the later and harder the capture: ``python
+    observed (``observe_target_motion=True``). The baseline estimates the target's motion from
+    noisy tracking (``target_tracking_noise``) and intercepts the coasting handle where that
+    estimate puts it (``mission``); the faster the spin, the later and harder the capture: ``python
     benchmarks/spin_sweep.py --task-episodes 100`` gives the curve (the README's "A tumbling
     target").
 
@@ -630,6 +646,10 @@ class FlexCaptureEnv(gym.Env):
       high) of the spin rate's magnitude, random sign): ``randomization``;
     * ``observe_target_motion`` (False): append the target's attitude, handle velocity and spin
       rate to the observation (``observation``; 4 entries);
+    * ``target_tracking_noise`` (None: the baseline plans on the target's true state): (position
+      std [m], angle std [rad]) of the baseline's phase-1 tracker, whose least-squares fit of
+      10 s of pose samples at 10 Hz the intercept is planned on (``planning.target_estimation``;
+      ``FlexCaptureTumbling-v0``: 2 mm, 0.5 deg);
     * ``obs_noise_std``, ``observation_scales`` (dict entry -> scale, also the references of
       the base costs of the reward): above;
     * ``render_mode`` (None, "rgb_array", "human"), ``render_deformation_scale`` (100: link

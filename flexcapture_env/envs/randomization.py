@@ -14,8 +14,13 @@ Each reset draws, from the env's ``np_random`` only and always in this order,
 6. the target's spin rate [rad/s]: magnitude uniform in ``target_spin_rate_range_rad_s``
    (low, high), sign +- with equal odds, drawn only when high > 0.
 
-Items 5-6 draw nothing at their default of zero (a target at rest), so the episodes of the
-default options, and their random streams, are those of the static task. The target then moves
+7. with a noisy target tracker (the env's ``target_tracking_noise``), the tracker's measurement
+   errors: 3 N standard normals for the N pose samples of phase 1
+   (``planning.target_estimation``), after items 1-6 (or after the reset options that replace
+   them).
+
+Items 5-7 draw nothing at their default of zero (a target at rest, exact tracking), so the
+episodes of the default options, and their random streams, are those of the static task. The target then moves
 freely (no external force) until the hand meets it (``sim.capture``).
 
 Log-uniform, so a range like (0.8, 1.25) is symmetric about the nominal 1. Items 3-4 are the
@@ -41,6 +46,7 @@ from flexcapture_env.config import Config, RobotConfig
 from flexcapture_env.mission import CaptureMission
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody
+from flexcapture_env.planning.target_estimation import TrackingSensor, estimate_target
 
 #: handle positions drawn before giving up on a reachable one
 MAX_DRAWS = 25
@@ -173,11 +179,15 @@ def episode_config(config: Config, params: EpisodeParameters) -> Config:
 
 
 class MissionFactory:
-    """Builds the mission of an episode; caches the nominal plant and the controller's model."""
+    """Builds the mission of an episode; caches the nominal plant and the controller's model.
 
-    def __init__(self, config: Config, model: FlexibleSpaceRobot):
+    :param sensor: the baseline's target tracker (item 7 of the module docstring); None: exact.
+    """
+
+    def __init__(self, config: Config, model: FlexibleSpaceRobot, sensor: TrackingSensor | None = None):
         self.config = config
         self.model = model
+        self.sensor = None if sensor is None or sensor.exact else sensor
         self._nominal_plant: FlexibleSpaceRobot | None = None
 
     def plant(self, params: EpisodeParameters) -> FlexibleSpaceRobot:
@@ -189,13 +199,19 @@ class MissionFactory:
         return FlexibleSpaceRobot(plant_robot_config(self.config.robot, params.link_stiffness_scale,
                                                      params.tip_mass_scale))
 
-    def build(self, params: EpisodeParameters) -> CaptureMission:
-        """The mission; ValueError from the planner when the handle is out of reach."""
+    def build(self, params: EpisodeParameters, rng: np.random.Generator | None = None) -> CaptureMission:
+        """The mission; ValueError from the planner when the handle is out of reach. With a noisy
+        ``sensor`` the plan aims at the target estimated from its track (item 7, from ``rng``)."""
         cfg = episode_config(self.config, params)
         target = TargetBody.at_rest(cfg.target, handle_position_m=params.handle_position_m)
         vx, vy = params.target_velocity_m_s
         target.velocity = np.array([float(vx), float(vy), float(params.target_spin_rate_rad_s)])
-        return CaptureMission(cfg, target=target, plant=self.plant(params), model=self.model)
+        aimed = None
+        if self.sensor is not None:
+            if rng is None:
+                raise ValueError("a noisy target tracker needs the episode's random generator (rng)")
+            aimed = estimate_target(target, self.sensor, rng)
+        return CaptureMission(cfg, target=target, plant=self.plant(params), model=self.model, aimed=aimed)
 
     def sample(self, rng: np.random.Generator, ranges: RandomizationRanges) -> tuple[EpisodeParameters, CaptureMission]:
         """Draw until the planner accepts the target (module docstring)."""
@@ -203,7 +219,7 @@ class MissionFactory:
         for _ in range(MAX_DRAWS):
             params = sample_parameters(rng, self.config, ranges)
             try:
-                return params, self.build(params)
+                return params, self.build(params, rng)
             except ValueError as err:
                 last = err
         raise RuntimeError(f"{MAX_DRAWS} randomised targets in a row could not be planned (last: {last}); "
