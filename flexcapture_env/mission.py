@@ -73,9 +73,9 @@ MIN_APPROACH_S = 0.5
 #: intercept of a moving target (``CaptureMission._intercept``): the capture time to this [s]
 INTERCEPT_TOL_S = 1e-6
 #: the scan for the first root of f(T) = travel(T) / v - T [s]: f changes by at most
-#: (handle speed / v + 1) per second (0.09 m/s at the tumbling id's top spin, 0.35 m from the centre
-#: of mass, over 0.05 m/s: 2.8 /s), so a dip of f below zero narrower than this step (a grazing
-#: pass of the handle, < 0.14 s of approach time) may be passed over for the next root
+#: (aim speed / v + 1) per second (0.12 m/s at the tumbling id's top spin, 0.35 m from the centre
+#: of mass, over 0.05 m/s: 3.4 /s), so a dip of f below zero narrower than this step (a grazing
+#: pass of the handle, < 0.17 s of approach time) may be passed over for the next root
 INTERCEPT_SCAN_STEP_S = 0.05
 #: a spinning target's earliest intercept out of the arm's reach: the later capture times tried,
 #: this much of the target's turn apart [rad] (36 per turn; each try is one plan, ~10 ms), for

@@ -531,7 +531,7 @@ class FlexCaptureEnv(gym.Env):
 
     ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
     ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
-    [0, 15 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
+    [0, 20 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
     observed (``observe_target_motion=True``). The baseline estimates the target's motion from
     noisy tracking (``target_tracking_noise``) and intercepts the coasting handle where that
     estimate puts it (``mission``); the faster the spin, the later and harder the capture: ``python
