@@ -360,6 +360,7 @@ def integrator_study(episodes: int, workers: int) -> None:
 
 
 def main() -> None:
+    global ENV_ID
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--success-rate", action="store_true", help="run the success-rate study instead")
     parser.add_argument("--physics-step", action="store_true",
@@ -375,7 +376,6 @@ def main() -> None:
     parser.add_argument("--soak", type=int, default=None, metavar="ROBOT_STEPS",
                         help="soak the 256-robot vector env with random actions for ROBOT_STEPS robot-steps")
     args = parser.parse_args()
-    global ENV_ID
     ENV_ID = args.env  # read at call time by every mode (worker processes fork with it)
     if args.success_rate:
         success_rate(args.episodes or 100, args.workers)
