@@ -42,8 +42,10 @@ def env_rows() -> list[tuple[str, str, float, float, str, int]]:
 def summary() -> str:
     lines = [f"flexcapture_env {flexcapture_env.__version__}: {TAGLINE}", "",
              'Gymnasium ids (gym.make("flexcapture_env:<id>"), every option a kwarg):']
-    for env_id, config, period, dt, integrator, steps in env_rows():
-        lines.append(f"  {env_id:<20} config {config:<12} control period {period * 1e3:g} ms, physics step "
+    rows = env_rows()
+    id_width = max(len(row[0]) for row in rows)
+    for env_id, config, period, dt, integrator, steps in rows:
+        lines.append(f"  {env_id:<{id_width}}  config {config:<12} control period {period * 1e3:g} ms, physics step "
                      f"{dt * 1e3:g} ms ({integrator}), max_episode_steps {steps}")
     cold = kernels.cold_kernels()
     lines += ["", "numba kernels: " + (f"{len(cold)} not compiled yet (about a minute on first use)" if cold
