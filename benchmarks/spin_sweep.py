@@ -81,6 +81,15 @@ def fixed_spin_episode(env, seed: int, spin_rad_s: float, velocity_m_s) -> dict:
     return run_episode(env, seed, options)
 
 
+def write_csv(path: Path, rows: list[dict]) -> None:
+    """``rows`` (dicts with the same keys) as a CSV file with a header, its folder made if need be."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
 def _medians(infos: list[dict]) -> dict:
     return {f"{k}_median": float(np.nanmedian([i[k] for i in infos])) if any(np.isfinite(i[k]) for i in infos)
             else float("nan") for k in METRICS}
@@ -103,11 +112,7 @@ def sweep(env_id: str, spins_deg_s, episodes: int, velocity_m_s, out: Path) -> l
               f"{r['peak_impact_force_N_median']:.2f} N, max tip deflection median "
               f"{1e3 * r['max_tip_deflection_m_median']:.2f} mm", flush=True)
     env.close()
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "spin_sweep.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / "spin_sweep.csv", rows)
     plot(rows, env_id, velocity_m_s, out / "spin_sweep.png")
     return rows
 
@@ -126,11 +131,7 @@ def task(env_id: str, episodes: int, out: Path, static_tip_m: float | None) -> d
                      "success": bool(info["is_success"]),
                      "failure": info["failure"] or "", **{k: info[k] for k in METRICS}})
     env.close()
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / "task_episodes.csv", "w", newline="") as f:
-        writer = csv.DictWriter(f, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
+    write_csv(out / "task_episodes.csv", rows)
     spin = np.abs([r["spin_rad_s"] for r in rows])
     band = TENTH * (hi - lo)
 
