@@ -17,8 +17,9 @@ Outputs in ``--out`` (default ``outputs/baseline_<config>``):
 
 ``--target-spin RAD_S`` and ``--target-velocity VX,VY`` set the target moving (spin rate [rad/s],
 centre-of-mass velocity [m/s]; it coasts until the hand meets it): the hand-path plot then draws
-the handle's path, and ``metrics.json`` records the motion. Today's baseline plans to where the
-handle is at the start, so it catches only slow targets (``benchmarks/spin_sweep.py``).
+the handle's path, and ``metrics.json`` records the motion. The baseline intercepts the coasting
+handle (``flexcapture_env.mission``; its tracking is exact here); how often that succeeds against
+the spin rate: ``benchmarks/spin_sweep.py``.
 """
 from __future__ import annotations
 

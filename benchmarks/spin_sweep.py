@@ -140,8 +140,7 @@ def task(env_id: str, episodes: int, out: Path, static_tip_m: float | None) -> d
         if not chosen:
             return {"episodes": 0}
         return {"episodes": len(chosen), "success_rate": float(np.mean([r["success"] for r in chosen])),
-                "endings": dict(Counter(r["failure"] or "success" for r in chosen)),
-                **{f"{k}_median": float(np.nanmedian([r[k] for r in chosen])) for k in METRICS}}
+                "endings": dict(Counter(r["failure"] or "success" for r in chosen)), **_medians(chosen)}
 
     result = {"env": env_id, "episodes": episodes, "seeds": [0, episodes - 1], "spin_range_rad_s": [lo, hi],
               "all": summary([True] * len(rows)), "lowest_tenth": summary(spin <= lo + band),

@@ -14,7 +14,7 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    A moving target is intercepted: the handle is predicted where it will be at the end of the
    approach, coasting (``TargetBody.handle_point_at``), and the capture time is the earliest T at
    which the approach to that aim point takes no longer than T at ``approach_speed_m_s``, i.e.
-   the first root of f(T) = travel(T) / v - T (``_intercept``: a scan in ``INTERCEPT_SCAN_STEP_S``,
+   the first root of f(T) = travel(T) / v - T (``_intercepts``: a scan in ``INTERCEPT_SCAN_STEP_S``,
    then Brent's method to ``INTERCEPT_TOL_S``). A root exists before the horizon
    T_max = D / (v - d): the aim moves at most d T + 2 |handle offset| (drift d, plus the handle's
    circle, and the aim's offset from the handle turning), so travel(T) <= D + d T with D the
@@ -25,7 +25,8 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    ``INTERCEPT_RETRY_ANGLE_RAD`` of its turn over one turn, each reached in time at the approach
    speed or slower, for at most ``INTERCEPT_MAX_WAIT_S``. The baseline gives up - ``ValueError``
    before the mission starts - when the target drifts at least as fast as the approach (d >= v:
-   no bound on the intercept) or no aim of that turn is within reach. A target at rest is planned exactly as before.
+   no bound on the intercept) or no aim of that turn is within reach. A target at rest is
+   planned exactly as before.
 3. ``APPROACH``: computed torque (eq. 7-14) tracks the joint reference.
 4. ``CAPTURE`` (phase 4), from a gripper-handle gap below ``capture_switch_gap_m`` (or the end of
    the plan): the hand impedance law (eq. 15-18) about the rest of the planned hand path (so
@@ -70,7 +71,7 @@ TIMEOUT, NOT_STABILISED = "timeout", "not_stabilised"
 MISSION_FAILURE_CODES = (*WORLD_FAILURE_CODES, TIMEOUT, NOT_STABILISED)
 #: the shortest planned approach [s]
 MIN_APPROACH_S = 0.5
-#: intercept of a moving target (``CaptureMission._intercept``): the capture time to this [s]
+#: intercept of a moving target (``CaptureMission._intercepts``): the capture time to this [s]
 INTERCEPT_TOL_S = 1e-6
 #: the scan for the first root of f(T) = travel(T) / v - T [s]: f changes by at most
 #: (aim speed / v + 1) per second (0.12 m/s at the tumbling id's top spin, 0.35 m from the centre
@@ -85,6 +86,12 @@ INTERCEPT_RETRY_ANGLE_RAD = np.deg2rad(10.0)
 INTERCEPT_MAX_WAIT_S = 40.0
 
 
+def aim_offset_m(config: Config) -> float:
+    """How far short of the handle's centre the plan aims, along the approach [m]: the gripper and
+    handle radii less ``contact_overlap_m`` (so the hand meets the handle still moving)."""
+    return config.contact.gripper_radius_m + config.target.handle_radius_m - config.mission.contact_overlap_m
+
+
 def intercept_horizon_s(config: Config, distance_m: float, drift_m_s: float) -> float:
     """T_max [s]: a bound on the capture time of a target whose handle is ``distance_m`` from the
     hand and whose centre of mass drifts at ``drift_m_s`` (< the approach speed v): the aim moves
@@ -95,8 +102,7 @@ def intercept_horizon_s(config: Config, distance_m: float, drift_m_s: float) -> 
     v = config.mission.approach_speed_m_s
     if drift_m_s >= v:
         return float("inf")
-    reach = config.contact.gripper_radius_m + config.target.handle_radius_m
-    sweep = 2.0 * (float(np.hypot(*config.target.handle_offset_m)) + abs(reach - config.mission.contact_overlap_m))
+    sweep = 2.0 * (float(np.hypot(*config.target.handle_offset_m)) + abs(aim_offset_m(config)))
     return max((distance_m + sweep) / (v - drift_m_s), MIN_APPROACH_S)
 
 
@@ -185,8 +191,7 @@ class CaptureMission:
         if distance == 0:
             raise ValueError("the hand starts on the handle: nothing to approach")
         u = approach / distance
-        reach = self.config.contact.gripper_radius_m + self.config.target.handle_radius_m
-        capture_point = handle - (reach - self.settings.contact_overlap_m) * u
+        capture_point = handle - aim_offset_m(self.config) * u
         travel = float(np.hypot(*(capture_point - hand0)))
         return capture_point, max(travel / self.settings.approach_speed_m_s, MIN_APPROACH_S)
 

@@ -49,8 +49,8 @@ interpreter (the ``module:`` prefix imports the package first).
   small, so the spin sets the difficulty: the intercept follows any drift below the approach
   speed (0.05 m/s), and at 15 deg/s the drift's size barely matters (seeds 0..19 with +-2, 5,
   10 mm/s drawn per axis: 11, 17, 18 of 20 captured, exact tracking; which seeds fail is set by
-  where the handle is on its circle). Its
-  TimeLimit covers the latest intercept (``capture_env.time_limit_bound_s``).
+  where the handle is on its circle). Its TimeLimit covers the latest intercept
+  (``capture_env.time_limit_bound_s``).
 
 The settings above belong to the id's own config (the ``config_defaults`` kwarg): with
 ``config="paper_2link"`` (or any other config) ``FlexCapture-v0`` takes that config's step, control

@@ -41,6 +41,7 @@ from flexcapture_env.mission import (
     MISSION_FAILURE_CODES,
     CaptureMission,
     Phase,
+    aim_offset_m,
     intercept_horizon_s,
 )
 from flexcapture_env.naming import quote_with_hints
@@ -252,7 +253,7 @@ def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0), ranges: Rand
     hand0 = rigid_hand_start(config)
     half = np.broadcast_to(np.asarray(position_range_m, dtype=float), (2,))
     centre = np.asarray(config.target.handle_position_m, dtype=float)
-    c = abs(config.contact.gripper_radius_m + config.target.handle_radius_m - m.contact_overlap_m)
+    c = abs(aim_offset_m(config))
     far = max(float(np.hypot(*(centre + np.array([sx, sy]) * half - hand0))) for sx in (-1, 1) for sy in (-1, 1))
     approach = max((far + c) / m.approach_speed_m_s, MIN_APPROACH_S)
     moving = ranges is not None and (max(ranges.target_velocity_range_m_s) > 0.0
@@ -342,6 +343,7 @@ class CaptureTask:
         pose, _, velocity = self.mission.world.hand_state()
         self.hand = pose[:2]
         self.hand_velocity = velocity[:2]
+        self.hand_rate = float(velocity[2])
 
     # ---------------------------------------------------------------- actions
     def torque(self, action: np.ndarray) -> np.ndarray:
@@ -463,7 +465,8 @@ class CaptureTask:
 
     def _target_motion(self, out: np.ndarray, pose: np.ndarray, sl: dict) -> None:
         """The target-motion entries (``observation``): before the grasp the free target's, after
-        it the held target's (rigid with the hand)."""
+        it the held target's (rigid with the hand: the hand's velocity and rate carried to the
+        handle, ``handle_to_hand`` of ``out`` away)."""
         w = self.mission.world
         out[sl["target_attitude"]] = pose[2] - self.target_angle0
         if not w.grasped:
@@ -471,13 +474,9 @@ class CaptureTask:
             out[sl["handle_velocity"]] = w.target.point_velocity(handle)
             out[sl["target_spin_rate"]] = w.target.velocity[2]
         else:
-            hand_pose, _, hand_velocity = w.hand_state()
-            c, s = math.cos(pose[2]), math.sin(pose[2])
-            ox, oy = self.handle_offset
-            rx = pose[0] + c * ox - s * oy - hand_pose[0]
-            ry = pose[1] + s * ox + c * oy - hand_pose[1]
-            omega = hand_velocity[2]
-            out[sl["handle_velocity"]] = (hand_velocity[0] - omega * ry, hand_velocity[1] + omega * rx)
+            rx, ry = out[sl["handle_to_hand"]]
+            omega = self.hand_rate
+            out[sl["handle_velocity"]] = (self.hand_velocity[0] - omega * ry, self.hand_velocity[1] + omega * rx)
             out[sl["target_spin_rate"]] = omega
 
     # ---------------------------------------------------------------- info
