@@ -6,6 +6,7 @@ import sys
 
 from agents import baseline_cmd, compare, evaluate, report, simulate_cmd, sweep, train
 from flexcapture_env import compile as kernels
+from flexcapture_env.config import load_config
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -25,11 +26,20 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_config(args: argparse.Namespace) -> None:
+    """Load ``--config`` (a name or a YAML path) before anything is compiled: a typo is then a
+    one-line error at once, not one after the first run's minute of compiling."""
+    config = getattr(args, "config", None)
+    if isinstance(config, str):
+        load_config(config)
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if not getattr(args, "compiles_itself", False):
-        kernels.ensure_compiled(prefix=f"flexcapture {args.command}")  # the cold first run says what it does
     try:
+        _check_config(args)
+        if not getattr(args, "compiles_itself", False):
+            kernels.ensure_compiled(prefix=f"flexcapture {args.command}")  # the cold first run says what it does
         return int(args.func(args) or 0)
     except (ValueError, FileNotFoundError) as exc:  # ConfigError is a ValueError
         print(f"flexcapture {args.command}: error: {exc}", file=sys.stderr)

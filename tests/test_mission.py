@@ -94,7 +94,13 @@ def test_cli_baseline_writes_plots_and_data(tmp_path):
     assert metrics["success"] is True and metrics["peak_impact_force_N"] > 0
 
 
-def test_cli_errors_are_one_line(capsys):
+def test_cli_errors_are_one_line(capsys, monkeypatch):
+    """A bad --config is one line on stderr, before anything compiles: on a cold cache the first run
+    announced a minute of compiling and only then the typo."""
+    from flexcapture_env import compile as kernels
+
+    monkeypatch.setattr(kernels, "cold_kernels", lambda: ["flexcapture_env.model._kernel.dynamics"])
+    monkeypatch.setattr(kernels, "warm_up", lambda report=None: pytest.fail("compiled before the config error"))
     assert main(["baseline", "--config", "no_such_config"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "no_such_config" in err[0]
