@@ -1,7 +1,6 @@
 """The numba warm-up (``flexcapture_env.compile``), the first-run notice and ``python -m flexcapture_env``."""
 from __future__ import annotations
 
-import os
 import re
 import subprocess
 import sys
@@ -9,22 +8,20 @@ from pathlib import Path
 
 import gymnasium as gym
 import pytest
+from warm_up_job import ROOT, python_env
 
 import flexcapture_env
+from agents import baseline_cmd
 from agents.cli import main as cli_main
 from flexcapture_env import __main__ as package_main
 from flexcapture_env import compile as kernels
 
 PACKAGE = Path(flexcapture_env.__file__).parent
-ROOT = PACKAGE.parent
 
 
 def run_python(*args: str, cache_dir: Path | None = None) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]))
-    if cache_dir is not None:
-        env["NUMBA_CACHE_DIR"] = str(cache_dir)
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env, cwd=ROOT, timeout=600,
-                          check=False)
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=python_env(cache_dir), cwd=ROOT,
+                          timeout=600, check=False)
 
 
 def test_kernel_modules_list_every_cached_kernel():
@@ -70,35 +67,20 @@ def test_an_empty_cache_is_detected_without_compiling(tmp_path):
 
 
 @pytest.mark.slow
-def test_warm_up_compiles_what_the_main_jobs_use(tmp_path):
+def test_warm_up_compiles_what_the_main_jobs_use(warm_up_job):
     """From an empty cache, in a fresh interpreter: warm_up() compiles every kernel but
     NOT_IN_WARM_UP, the baseline mission of paper_2link at its own 1 ms step and a
-    FlexCapturePaper-v0 episode compile nothing more, and the next interpreter finds it all cached."""
-    script = """
-import gymnasium as gym, numpy as np
-from flexcapture_env import compile as k, load_config
-from flexcapture_env.mission import CaptureMission
-print("cold_before", len(k.cold_kernels()))
-k.warm_up()
-sigs = {n: len(d.signatures) for n, d in k.kernels().items()}
-print("unsigned", sorted(n for n, s in sigs.items() if s == 0))
-print("cold", k.cold_kernels())
-assert CaptureMission(load_config("paper_2link")).run().success
-env = gym.make("flexcapture_env:FlexCapturePaper-v0")
-env.reset(seed=3)
-for _ in range(200):
-    env.step(env.action_space.sample() * 0.1)
-print("new", sorted(n for n, d in k.kernels().items() if len(d.signatures) != sigs[n]))
-"""
-    proc = run_python("-c", script, cache_dir=tmp_path)
-    assert proc.returncode == 0, proc.stderr
-    lines = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
+    FlexCapturePaper-v0 episode compile nothing more, and the next interpreter finds it all cached
+    (``warm_up_job.SCRIPT``; the interpreter runs beside the suite from collection on)."""
+    code, stdout, stderr = warm_up_job.result()
+    assert code == 0, stderr
+    lines = dict(line.split(" ", 1) for line in stdout.strip().splitlines())
     found = kernels.kernels()
     inner = [name for name in found if name.rsplit(".", 1)[0] in kernels.INNER_MODULES]  # the core speaks for them
     assert int(lines["cold_before"]) == len(found) - len(kernels.NOT_IN_WARM_UP) - len(inner)
     assert lines["unsigned"] == str(sorted(kernels.NOT_IN_WARM_UP))
     assert lines["cold"] == "[]" and lines["new"] == "[]"
-    proc = run_python("-m", "flexcapture_env.compile", "--check", cache_dir=tmp_path)
+    proc = run_python("-m", "flexcapture_env.compile", "--check", cache_dir=warm_up_job.cache_dir)
     assert proc.returncode == 0 and "every kernel is compiled and cached" in proc.stdout
 
 
@@ -106,7 +88,12 @@ def _cli_with(monkeypatch, cold: list[str]) -> list[str]:
     calls = []
     monkeypatch.setattr(kernels, "cold_kernels", lambda: cold)
     monkeypatch.setattr(kernels, "warm_up", lambda report=None: calls.append(report) or 61.0)
-    assert cli_main(["baseline", "--config", "no_such_config"]) == 2  # fails after the compile step
+
+    def mission_fails(*args, **kwargs):
+        raise ValueError("the mission stops here")
+
+    monkeypatch.setattr(baseline_cmd, "run", mission_fails)
+    assert cli_main(["baseline"]) == 2  # fails after the compile step
     return calls
 
 
@@ -115,10 +102,10 @@ def test_cli_announces_compiling_only_with_a_cold_cache(monkeypatch, capsys):
     err = capsys.readouterr().err.splitlines()
     assert len(calls) == 1
     assert err[0] == f"flexcapture baseline: {kernels.NOTICE} ..."
-    assert err[1] == "flexcapture baseline: compiled in 61 s" and "no_such_config" in err[2]
+    assert err[1] == "flexcapture baseline: compiled in 61 s" and "the mission stops here" in err[2]
     assert _cli_with(monkeypatch, []) == []
     err = capsys.readouterr().err.splitlines()
-    assert len(err) == 1 and "no_such_config" in err[0]
+    assert len(err) == 1 and "the mission stops here" in err[0]
 
 
 def test_python_m_flexcapture_env_lists_the_ids_and_commands():
@@ -141,25 +128,35 @@ def test_package_main_reports_cold_kernels(monkeypatch, capsys):
     assert "numba kernels: 2 not compiled yet" in capsys.readouterr().out
 
 
-def test_stale_caches_of_every_kernel_module_are_removed(monkeypatch) -> None:
+STALE_SCRIPT = """
+from pathlib import Path
+from flexcapture_env import compile as fc
+from flexcapture_env.sim import _world_kernel
+folder = Path(_world_kernel.world_period._cache._cache_path)
+folder.mkdir(parents=True, exist_ok=True)
+fake = folder / "_world_kernel.fake_entry-1.py311.nbi"
+fake.write_bytes(b"stale")
+(folder / fc.STAMP_NAME).write_text("not the digest\\n")
+fc._checked = False
+removed = fc.invalidate_stale_caches()
+print("removed", removed, fake.exists(), (folder / fc.STAMP_NAME).read_text().strip() == fc.source_digest())
+fake.write_bytes(b"kept")
+fc._checked = False
+print("again", fc.invalidate_stale_caches(), fake.exists())
+print("folder", folder)
+"""
+
+
+def test_stale_caches_of_every_kernel_module_are_removed(tmp_path) -> None:
     """A changed kernel source (here: a stamp that does not match the sources) removes the cache
     entries of every kernel module - numba alone would keep a caller's machine code that has the
-    old callee compiled in - and writes the new digest; a matching stamp removes nothing."""
-    from pathlib import Path
-
-    from flexcapture_env import compile as fc
-    from flexcapture_env.sim import _world_kernel
-
-    folder = Path(_world_kernel.world_period._cache._cache_path)
-    folder.mkdir(parents=True, exist_ok=True)
-    fake = folder / "_world_kernel.fake_entry-1.py311.nbi"
-    fake.write_bytes(b"stale")
-    (folder / fc.STAMP_NAME).write_text("not the digest\n")
-    monkeypatch.setattr(fc, "_checked", False)
-    assert fc.invalidate_stale_caches() >= 1
-    assert not fake.exists()
-    assert (folder / fc.STAMP_NAME).read_text().strip() == fc.source_digest()
-    fake.write_bytes(b"kept")
-    monkeypatch.setattr(fc, "_checked", False)
-    assert fc.invalidate_stale_caches() == 0 and fake.exists()
-    fake.unlink()
+    old callee compiled in - and writes the new digest; a matching stamp removes nothing. In a
+    fresh interpreter with a cache of its own: on the project's cache it would delete the machine
+    code every later process of the suite (and of the user) then compiles again."""
+    proc = run_python("-c", STALE_SCRIPT, cache_dir=tmp_path)
+    assert proc.returncode == 0, proc.stderr
+    lines = dict(line.split(" ", 1) for line in proc.stdout.strip().splitlines())
+    removed, fake_left, stamped = lines["removed"].split()
+    assert int(removed) >= 1 and fake_left == "False" and stamped == "True"
+    assert lines["again"] == "0 True"
+    assert Path(lines["folder"]).is_relative_to(tmp_path)
