@@ -60,6 +60,7 @@ DEPENDENCY_MODULES = (
     "flexcapture_env.model.parameters",
     "flexcapture_env.model.beam",
     "flexcapture_env.sim.stepper",
+    "flexcapture_env.planning.handle_matching",
 )
 #: the digest file written beside the cache entries of the kernel modules
 STAMP_NAME = "flexcapture_kernels.sha256"

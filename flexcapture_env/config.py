@@ -733,6 +733,12 @@ class MissionConfig(Section):
                                     choices=("impedance", "computed_torque"), default="impedance")
     capture_timeout_s: float = param("no grasp this long after the planned arrival fails the mission",
                                      "s", "positive", default=3.0)
+    match_lead_s: float = param("a moving target: the capture controller follows the predicted handle from this "
+                                "long before the planned arrival (``planning.handle_matching``; 0 = never)", "s",
+                                "nonnegative", default=2.0)
+    match_settle_factor: float = param("a moving target: the hand's approach relative to the handle lasts this "
+                                       "many times the lead, decelerating to rest on the aim", "", "positive",
+                                       default=3.0)
     stabilise_duration_s: float = param("phase 5 length after the grasp", "s", "positive", default=2.0)
     stabilised_joint_rate_rad_s: float = param("success needs every joint slower than this at the end of "
                                                "phase 5", "rad/s", "positive", default=0.05)

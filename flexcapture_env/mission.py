@@ -34,7 +34,11 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    force - or, with ``capture_controller: computed_torque``, plain tracking continues (the
    comparison of issue 4). The plan ends ``contact_overlap_m`` inside the handle, so the hand
    touches it still moving: an impact, as in the paper. The grasp closes by the world's
-   capture condition.
+   capture condition. A handle that will move faster than the grasp closes at
+   (``capture.max_relative_speed_m_s``) would strike a hand that arrives at rest, so from
+   ``match_lead_s`` before the planned arrival on the impedance law follows the predicted
+   handle and approaches it relatively, decelerating to rest on the plan's aim offset
+   (``planning.handle_matching``): the hand meets the handle at a few cm/s, not at its speed.
 5. ``STABILISE`` (phase 5): hold the joints where the grasp left them and damp the links, with a
    model that includes the grasped target, for ``stabilise_duration_s``; then ``DONE`` if every
    joint has come to rest (``stabilised_joint_rate_rad_s``), else ``FAILED``.
@@ -62,6 +66,7 @@ from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody
 from flexcapture_env.planning import plan_capture_trajectory
+from flexcapture_env.planning.handle_matching import HandleMatch, needs_match
 from flexcapture_env.sim.capture import WORLD_FAILURE_CODES, CaptureWorld
 
 #: failure codes of the mission besides the world's (``WORLD_FAILURE_CODES``): no grasp within
@@ -74,9 +79,9 @@ MIN_APPROACH_S = 0.5
 #: intercept of a moving target (``CaptureMission._intercepts``): the capture time to this [s]
 INTERCEPT_TOL_S = 1e-6
 #: the scan for the first root of f(T) = travel(T) / v - T [s]: f changes by at most
-#: (aim speed / v + 1) per second (0.12 m/s at the tumbling id's top spin, 0.35 m from the centre
-#: of mass, over 0.05 m/s: 3.4 /s), so a dip of f below zero narrower than this step (a grazing
-#: pass of the handle, < 0.17 s of approach time) may be passed over for the next root
+#: (aim speed / v + 1) per second (0.37 m/s at the tumbling id's top spin of 60 deg/s, 0.35 m from
+#: the centre of mass, over 0.05 m/s: 8.3 /s), so a dip of f below zero narrower than this step
+#: (a grazing pass of the handle, < 0.4 s of approach time) may be passed over for the next root
 INTERCEPT_SCAN_STEP_S = 0.05
 #: a spinning target's earliest intercept out of the arm's reach: the later capture times tried,
 #: this much of the target's turn apart [rad] (36 per turn; each try is one plan, ~10 ms), for
@@ -253,8 +258,17 @@ class CaptureMission:
                 raise ValueError(f"no intercept within reach over one turn of the target; the baseline gives "
                                  f"up (the earliest intercept: {first})") from first
         self.tracking = ComputedTorqueController.from_config(self.config, self.plan.joint_reference, model=self.model)
-        # the impedance law follows the rest of the planned hand path (same approach speed as tracking)
-        self.capture = CaptureController.from_config(self.config, self.plan.cartesian_reference, model=self.model)
+        # the impedance law follows the rest of the planned hand path (same approach speed as tracking);
+        # for a moving target, from match.start_s on, the predicted handle (planning.handle_matching)
+        s = self.settings
+        self.match: HandleMatch | None = None
+        reference = self.plan.cartesian_reference
+        if s.capture_controller == "impedance" and s.match_lead_s > 0 and self.aimed.moving and \
+                needs_match(self.aimed, self.plan.duration_s, self.config.capture.max_relative_speed_m_s):
+            self.match = HandleMatch.for_plan(self.plan, self.aimed, self.capture_point, s.match_lead_s,
+                                              s.match_settle_factor)
+            reference = self.match.reference(self.plan)
+        self.capture = CaptureController.from_config(self.config, reference, model=self.model)
         self.stabilise: StabilizationController | None = None
         self.phase = Phase.APPROACH
 
@@ -305,7 +319,8 @@ class CaptureMission:
             return
         if self.phase == Phase.APPROACH:
             gap = w.last_contact.gap_m if w.last_contact is not None else np.inf
-            if gap <= s.capture_switch_gap_m or w.t >= self.plan.duration_s:
+            if gap <= s.capture_switch_gap_m or w.t >= self.plan.duration_s or \
+                    (self.match is not None and w.t >= self.match.start_s):
                 self.phase = Phase.CAPTURE
         if self.phase == Phase.CAPTURE:
             if w.grasped:

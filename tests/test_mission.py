@@ -226,3 +226,40 @@ def test_an_intercept_out_of_reach_waits_for_the_handle_to_come_round():
     assert _needed_s(mission, mission.plan.duration_s) <= mission.plan.duration_s
     np.testing.assert_allclose(mission.capture_point,
                                mission._aim(target.handle_point_at(mission.plan.duration_s), hand0)[0], atol=1e-12)
+
+
+def _first_contact_relative_speed(mission) -> tuple[float, bool]:
+    """(hand - handle relative speed at the first contact [m/s], grasped) of a mission run to its end."""
+    speed = None
+    while not mission.finished:
+        mission.apply(mission.baseline_torque())
+        w = mission.world
+        if speed is None and w.last_contact is not None and w.last_contact.gap_m <= 0.0 and not w.grasped:
+            _, _, hand_v = w.hand_state()
+            speed = w._relative_speed(hand_v)
+    return (np.nan if speed is None else speed), mission.result().success
+
+
+def test_the_hand_matches_a_fast_handle_and_the_grasp_closes():
+    """At 20 deg/s the handle moves at 0.105 m/s, 10x the grasp's relative-speed limit (0.01 m/s).
+    The rest-to-rest approach (``match_lead_s: 0``) meets it at nearly the handle's speed (measured
+    0.098 m/s) and the grasp never closes (timeout); following the predicted handle from 2 s before
+    the arrival, the hand meets it at 0.019 m/s and the grasp closes, with a tenth of the peak force."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    spin = np.deg2rad(20.0)
+    target = _moving_target(cfg, 0.0, 0.0, spin)
+    handle_speed = float(np.hypot(*target.point_velocity(target.handle_point())))
+    assert handle_speed == pytest.approx(spin * 0.3, rel=1e-9)
+    plain = CaptureMission(load_config("three_link", overrides={**FAST_STEP, "mission": {"match_lead_s": 0.0}}),
+                           target=_moving_target(cfg, 0.0, 0.0, spin))
+    assert plain.match is None
+    plain_speed, plain_ok = _first_contact_relative_speed(plain)
+    assert not plain_ok and plain.failure_code == "timeout"
+    assert plain_speed > 0.8 * handle_speed
+    matched = CaptureMission(cfg, target=target)
+    assert matched.match is not None and matched.match.start_s == pytest.approx(matched.plan.duration_s - 2.0)
+    speed, ok = _first_contact_relative_speed(matched)
+    assert ok, matched.failure
+    assert speed < 0.25 * handle_speed
+    peaks = [m.result().metrics["peak_impact_force_N"] for m in (plain, matched)]
+    assert peaks[1] < 0.2 * peaks[0]

@@ -294,3 +294,64 @@ def test_paper_2link_base_rotates():
     assert abs(theta0[-1]) > 0.05
     assert abs(theta0[-1] - plan.predicted_base_rotation_rad) < 1e-3 * abs(plan.predicted_base_rotation_rad)
     assert miss < 1e-4
+
+
+# ------------------------------------------------------------------ the moving handle's match (issue 13)
+def _matched_mission(spin_deg: float = 15.0, drift=(0.001, -0.0005)):
+    from flexcapture_env.mission import CaptureMission
+    from flexcapture_env.model.target import TargetBody
+
+    cfg = load_config("three_link", overrides={"simulation": {"dt_s": 0.005}})
+    target = TargetBody.at_rest(cfg.target)
+    target.velocity = np.array([drift[0], drift[1], np.deg2rad(spin_deg)])
+    return CaptureMission(cfg, target=target)
+
+
+def test_the_matched_reference_kernel_equals_the_readable_law():
+    """``_reference_kernel.matched_reference`` gives bitwise the values of ``HandleMatch.reference``
+    from its start on, through the Hermite and after it."""
+    from flexcapture_env.planning._reference_kernel import matched_reference
+
+    mission = _matched_mission()
+    match = mission.match
+    readable = match.reference(mission.plan)
+    packed = match.packed
+    p, v, a = np.empty(2), np.empty(2), np.empty(2)
+    for t in np.linspace(match.start_s, match.start_s + 1.2 * match.duration_s, 301):
+        matched_reference(t, packed, p, v, a)
+        for got, want in zip((p, v, a), readable(t)):
+            assert np.array_equal(got, want), t
+
+
+def test_the_matched_reference_starts_on_the_plan_and_ends_at_rest_on_the_aim_relative_to_the_handle():
+    """At its start the matched reference continues the planned hand path (position and velocity);
+    at the end of the relative Hermite the hand sits on the plan's aim offset from the predicted
+    handle (capture point - handle at T) and moves with the handle; its derivatives are those of
+    its position (central differences)."""
+    from flexcapture_env.planning.handle_matching import predicted_handle
+
+    mission = _matched_mission()
+    match, plan, aimed = mission.match, mission.plan, mission.aimed
+    ref = match.reference(plan)
+    ts, T = match.start_s, plan.duration_s
+    for got, want in zip(ref(ts)[:2], plan.cartesian_reference(ts)[:2]):
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+    end = ts + match.duration_s
+    target = (*aimed.pose, *aimed.velocity, *aimed.config.handle_offset_m)
+    h_end, hv_end, _ = predicted_handle(*target, end)
+    offset = np.asarray(mission.capture_point) - predicted_handle(*target, T)[0]
+    x, xv, _ = ref(end)
+    np.testing.assert_allclose(x - h_end, offset, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xv, hv_end, rtol=0, atol=1e-12)
+    dt = 1e-5
+    for t in np.linspace(ts + 0.1, end + 1.0, 17):
+        x0, v0, a0 = ref(t)
+        (xm, vm, _), (xp, vp, _) = ref(t - dt), ref(t + dt)
+        np.testing.assert_allclose(v0, (xp - xm) / (2 * dt), rtol=0, atol=1e-7)
+        np.testing.assert_allclose(a0, (vp - vm) / (2 * dt), rtol=0, atol=1e-6)
+
+
+def test_a_target_at_rest_has_no_match():
+    from flexcapture_env.mission import CaptureMission
+
+    assert CaptureMission(load_config("three_link", overrides={"simulation": {"dt_s": 0.005}})).match is None

@@ -51,7 +51,8 @@ from flexcapture_env.model.parameters import (
     F_PAYLOAD_OFFSET_Y,
     I_N_DOF,
 )
-from flexcapture_env.planning._reference_kernel import cartesian_reference, joint_reference
+from flexcapture_env.planning._reference_kernel import cartesian_reference, joint_reference, matched_reference
+from flexcapture_env.planning.handle_matching import N_MATCH
 from flexcapture_env.sim import _world_kernel as wk
 from flexcapture_env.sim.stepper import NEWTON_MAX_ITER, NEWTON_TOL
 
@@ -62,8 +63,10 @@ P_OBSERVE, P_APPROACH, P_CAPTURE, P_STABILISE, P_DONE, P_FAILED = range(6)
 (M_PHASE, M_PLAN_T, M_TIME_LIMIT, M_CAP_X, M_CAP_Y, M_CART_X0, M_CART_Y0, M_CART_DX, M_CART_DY, M_Q0_X, M_Q0_Y,
  M_Q0_TH, M_D0, M_D_PREV, M_WAS_GRASPED, M_PREV_PEAK, M_TRUNCATED, M_ENDED, M_MAX_ATT, M_TRACK_SQ, M_TRACK_N,
  M_EFFORT, M_RING_HEAD, M_RING_N, M_LAST_T, M_LAST_QX, M_LAST_QY, M_STRAIN, M_HAND_X, M_HAND_Y, M_HAND_VX,
- M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W) = range(36)
-N_MISSION = 36
+ M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W, M_MATCH_ON) = range(37)
+#: the moving handle's match (``planning.handle_matching.HandleMatch.packed``, its start first) from here
+M_MATCH = 37
+N_MISSION = M_MATCH + N_MATCH
 #: M_STATUS: how a divergence came about (the readable path's exception), 0 none
 STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 
@@ -120,9 +123,12 @@ def baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, 
         x = np.empty(2)
         xv = np.empty(2)
         xa = np.empty(2)
-        start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
-        disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
-        cartesian_reference(t, T, start, disp, x, xv, xa)
+        if ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]:
+            matched_reference(t, ms[M_MATCH:M_MATCH + N_MATCH], x, xv, xa)
+        else:
+            start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
+            disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
+            cartesian_reference(t, T, start, disp, x, xv, xa)
         force = np.array([ws[wk.W_FX], ws[wk.W_FY]])
         inertia = np.array([settings[S_CAP_INERTIA_X], settings[S_CAP_INERTIA_Y]])
         damping = np.array([settings[S_CAP_DAMPING_X], settings[S_CAP_DAMPING_Y]])
@@ -145,7 +151,8 @@ def _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, se
         return
     t = ws[wk.W_T]
     if ms[M_PHASE] == P_APPROACH:
-        if ws[wk.W_GAP] <= settings[S_SWITCH_GAP] or t >= ms[M_PLAN_T]:
+        if ws[wk.W_GAP] <= settings[S_SWITCH_GAP] or t >= ms[M_PLAN_T] or \
+                (ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]):
             ms[M_PHASE] = P_CAPTURE
     if ms[M_PHASE] == P_CAPTURE:
         if ws[wk.W_GRASPED] != 0.0:

@@ -30,6 +30,7 @@ from flexcapture_env.envs.randomization import EpisodeParameters
 from flexcapture_env.envs.rewards import INPUTS
 from flexcapture_env.mission import Phase
 from flexcapture_env.planning._reference_kernel import spline_arrays
+from flexcapture_env.planning.handle_matching import N_MATCH
 from flexcapture_env.sim import _contact_kernel as ck
 from flexcapture_env.sim import _world_kernel as wk
 from flexcapture_env.sim.stepper import INTEGRATORS
@@ -173,6 +174,9 @@ class BatchedCapture:
         ms[core.M_TTH0] = w.target.pose[2]
         ms[core.M_D0] = task.d0
         ms[core.M_D_PREV] = task.d0
+        if m.match is not None:
+            ms[core.M_MATCH_ON] = 1.0
+            ms[core.M_MATCH:core.M_MATCH + N_MATCH] = m.match.packed
         breaks, coefficients = spline_arrays(m.plan.joint_spline)
         if self.breaks is None:
             self.breaks = np.zeros((self.n, *breaks.shape))

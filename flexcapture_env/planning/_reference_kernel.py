@@ -4,8 +4,9 @@ The same formulas as the readable scalar paths of :mod:`flexcapture_env.planning
 (``cycloidal_scalar``, ``CartesianTrigSpline.evaluate`` and ``JointSpline.evaluate`` for one
 float time), on arrays the batched core keeps per robot: the cycloidal timing
 s(tau) = tau - sin(2 pi tau) / (2 pi) of the path parameter, the straight hand path
-p0 + s (p1 - p0), and the joint spline's cubic pieces in s (descending powers, scipy's
-``CubicSpline.c`` layout). ``tests/test_batched_core.py`` holds each equal to its readable twin.
+p0 + s (p1 - p0), the joint spline's cubic pieces in s (descending powers, scipy's
+``CubicSpline.c`` layout), and the hand reference matched to a moving handle
+(``handle_matching.HandleMatch``). ``tests/test_batched_core.py`` holds each equal to its readable twin.
 """
 from __future__ import annotations
 
@@ -38,6 +39,59 @@ def cartesian_reference(t, duration_s, start_xy, displacement, p, v, a):
         p[k] = start_xy[k] + s * displacement[k]
         v[k] = sd * displacement[k]
         a[k] = sdd * displacement[k]
+
+
+@njit(cache=True)
+def matched_reference(t, match, p, v, a):
+    """``handle_matching.HandleMatch.reference`` at t >= its start (``match``: ``HandleMatch.packed``)
+    into p, v, a (2,): the predicted handle plus the hand's relative Hermite, in the readable order."""
+    ts, tau = match[0], match[1]
+    th = match[10] + match[13] * t
+    c = math.cos(th)
+    s = math.sin(th)
+    rx = c * match[14] - s * match[15]
+    ry = s * match[14] + c * match[15]
+    hx = match[8] + t * match[11] + rx
+    hy = match[9] + t * match[12] + ry
+    hvx = match[11] - match[13] * ry
+    hvy = match[12] + match[13] * rx
+    hax = -match[13] * match[13] * rx
+    hay = -match[13] * match[13] * ry
+    u = (t - ts) / tau
+    if u >= 1.0:
+        p[0] = hx + match[6]
+        p[1] = hy + match[7]
+        v[0] = hvx + 0.0
+        v[1] = hvy + 0.0
+        a[0] = hax + 0.0
+        a[1] = hay + 0.0
+        return
+    u2 = u * u
+    u3 = u2 * u
+    h00 = 2.0 * u3 - 3.0 * u2 + 1.0
+    h10 = u3 - 2.0 * u2 + u
+    h01 = -2.0 * u3 + 3.0 * u2
+    d00 = (6.0 * u2 - 6.0 * u) / tau
+    d10 = 3.0 * u2 - 4.0 * u + 1.0
+    d01 = (-6.0 * u2 + 6.0 * u) / tau
+    a00 = (12.0 * u - 6.0) / (tau * tau)
+    a10 = (6.0 * u - 4.0) / tau
+    a01 = (-12.0 * u + 6.0) / (tau * tau)
+    for k in range(2):
+        r0 = match[2 + k]
+        v0 = match[4 + k]
+        rf = match[6 + k]
+        r = h00 * r0 + h10 * tau * v0 + h01 * rf
+        rd = d00 * r0 + d10 * v0 + d01 * rf
+        rdd = a00 * r0 + a10 * v0 + a01 * rf
+        if k == 0:
+            p[0] = hx + r
+            v[0] = hvx + rd
+            a[0] = hax + rdd
+        else:
+            p[1] = hy + r
+            v[1] = hvy + rd
+            a[1] = hay + rdd
 
 
 @njit(cache=True)

@@ -1,0 +1,151 @@
+"""The hand reference that matches a moving handle at the grasp (the capture law of a tumbling target).
+
+The approach plan is rest-to-rest: it ends where the handle will be at its arrival time T, at
+rest. A handle moving at v_h then strikes the hand at v_h and bounces off whenever v_h exceeds
+the grasp's relative-speed limit (``capture.max_relative_speed_m_s``, 0.01 m/s; a handle 0.3 m
+from the centre of a target spinning at 20 deg/s moves at 0.105 m/s). For a moving target the
+capture controller (phase 4, the hand impedance of eq. 17) therefore takes over at
+t_s = max(T - lead, 0) and follows
+
+    x_d(t) = h(t) + r(t),
+
+h the handle of the coasting target as phase 1 estimated it (centre c0 + v t, angle
+theta0 + omega t: h = c + R(theta) o, h' = v + omega E (h - c), h'' = -omega^2 (h - c)), and r the
+hand's position relative to the handle, a cubic Hermite over [t_s, t_s + tau], tau = K (T - t_s):
+
+    r(t_s) = x_plan(t_s) - h(t_s),      r'(t_s) = v_plan(t_s) - h'(t_s)   (continuous with the plan),
+    r(t_s + tau) = r_f = x_aim - h(T),  r'(t_s + tau) = 0,                r = r_f afterwards,
+
+x_aim the plan's end (the capture point, ``contact_overlap_m`` into the handle). Relative to the
+handle the hand so starts at the handle's sweep speed and comes to rest on the plan's own aim
+offset; after that it moves with the handle. With K = 3 and r_f - r(t_s) ~ r'(t_s) (T - t_s) (the
+hand nearly at rest near the aim, the handle sweeping towards it) the Hermite is
+r_f - (r_f - r(t_s)) (1 - u)^3: the relative speed falls as (1 - u)^2, so the gripper meets the
+handle surface, ``contact_overlap_m`` short of r_f, at (overlap / |r_f - r(t_s)|)^(2/3) of the
+initial relative speed - a few cm/s, like the static approach's last centimetres - instead of the
+handle's full speed. Defaults ``mission.match_lead_s`` = 2 s and ``match_settle_factor`` = 3,
+measured on ``FlexCaptureTumbling-v0`` (20 seeds per rate): with them 20 of 20 captures at 2, 5,
+10, 15, 20 and 30 deg/s, against 10 of 20 at 20 deg/s with a lead of 1 s (the relative approach
+then still fast at contact), and 10 % of 40 at 20 deg/s without matching. The limit: the capture timeout
+(``mission.capture_timeout_s`` after the planned arrival) ends a relative approach that has not
+closed, which from ~45 deg/s (the handle starting up to half a metre round its circle) it has not
+(``benchmarks/spin_sweep.py``). The Cartesian impedance that follows the handle is not
+reactionless: the base turns by up to ~0.1 rad during the chase of a fast handle.
+
+:class:`HandleMatch` is the readable law (scalar math, the order of the compiled twin
+``planning._reference_kernel.matched_reference``; ``tests/test_planning.py`` holds them equal).
+Only a handle faster at the arrival than the grasp's relative-speed limit is matched
+(:func:`needs_match`); a slower one (a drift of mm/s, a slow spin) and a target at rest are met
+by the rest-to-rest approach, the paper's mission unchanged.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+#: the packed parameters (``HandleMatch.packed``; ``_reference_kernel.matched_reference`` reads them)
+MATCH_FIELDS = ("start_s", "duration_s", "r0_x", "r0_y", "v0_x", "v0_y", "rf_x", "rf_y",
+                "centre_x", "centre_y", "angle", "velocity_x", "velocity_y", "spin", "offset_x", "offset_y")
+N_MATCH = len(MATCH_FIELDS)
+
+
+def predicted_handle(centre_x: float, centre_y: float, angle: float, velocity_x: float, velocity_y: float,
+                     spin: float, offset_x: float, offset_y: float, t: float):
+    """(position, velocity, acceleration) of the handle of a coasting target at time t [s]: each a
+    pair of floats [m, m/s, m/s^2] (module docstring)."""
+    th = angle + spin * t
+    c = math.cos(th)
+    s = math.sin(th)
+    rx = c * offset_x - s * offset_y
+    ry = s * offset_x + c * offset_y
+    return ((centre_x + t * velocity_x + rx, centre_y + t * velocity_y + ry),
+            (velocity_x - spin * ry, velocity_y + spin * rx),
+            (-spin * spin * rx, -spin * spin * ry))
+
+
+def target_motion(aimed) -> tuple[float, ...]:
+    """(centre x, y, angle, velocity x, y, spin, handle offset x, y) of a ``TargetBody`` as floats:
+    the arguments of :func:`predicted_handle` before t."""
+    return (float(aimed.pose[0]), float(aimed.pose[1]), float(aimed.pose[2]), float(aimed.velocity[0]),
+            float(aimed.velocity[1]), float(aimed.velocity[2]), *(float(o) for o in aimed.config.handle_offset_m))
+
+
+def needs_match(aimed, arrival_s: float, max_relative_speed_m_s: float) -> bool:
+    """Whether the handle of ``aimed`` will move faster at the planned arrival [s] than the grasp
+    closes at (``capture.max_relative_speed_m_s``): only then does a hand at rest miss it. A slower
+    handle (a drift of mm/s, a slow spin) is met at rest, like a target at rest."""
+    _, (vx, vy), _ = predicted_handle(*target_motion(aimed), arrival_s)
+    return math.hypot(vx, vy) > max_relative_speed_m_s
+
+
+@dataclass(frozen=True)
+class HandleMatch:
+    """The matched hand reference of one mission (module docstring); times from the mission start [s]."""
+
+    start_s: float
+    duration_s: float
+    r0_x: float
+    r0_y: float
+    v0_x: float
+    v0_y: float
+    rf_x: float
+    rf_y: float
+    centre_x: float
+    centre_y: float
+    angle: float
+    velocity_x: float
+    velocity_y: float
+    spin: float
+    offset_x: float
+    offset_y: float
+
+    @classmethod
+    def for_plan(cls, plan, aimed, capture_point, lead_s: float, settle_factor: float) -> HandleMatch:
+        """The match of ``plan`` (a ``CapturePlan``) onto the handle of ``aimed`` (the estimated
+        ``TargetBody`` at the mission start), aiming at ``capture_point`` relative to the handle."""
+        T = plan.duration_s
+        ts = max(T - lead_s, 0.0)
+        target = target_motion(aimed)
+        p, v, _ = (np.asarray(z, dtype=float) for z in plan.cartesian_reference(ts))
+        (hx, hy), (hvx, hvy), _ = predicted_handle(*target, ts)
+        (hTx, hTy), _, _ = predicted_handle(*target, T)
+        return cls(ts, settle_factor * (T - ts), float(p[0]) - hx, float(p[1]) - hy, float(v[0]) - hvx,
+                   float(v[1]) - hvy, float(capture_point[0]) - hTx, float(capture_point[1]) - hTy, *target)
+
+    @property
+    def packed(self) -> np.ndarray:
+        """The parameters in ``MATCH_FIELDS`` order, for the compiled twin."""
+        return np.array([getattr(self, name) for name in MATCH_FIELDS], dtype=float)
+
+    def relative(self, t: float):
+        """(r, r', r'') of the hand relative to the handle at t >= start_s, each a pair of floats."""
+        tau = self.duration_s
+        u = (t - self.start_s) / tau
+        if u >= 1.0:
+            return (self.rf_x, self.rf_y), (0.0, 0.0), (0.0, 0.0)
+        u2 = u * u
+        u3 = u2 * u
+        h00, h10, h01 = 2.0 * u3 - 3.0 * u2 + 1.0, u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2
+        d00, d10, d01 = (6.0 * u2 - 6.0 * u) / tau, 3.0 * u2 - 4.0 * u + 1.0, (-6.0 * u2 + 6.0 * u) / tau
+        a00, a10, a01 = (12.0 * u - 6.0) / (tau * tau), (6.0 * u - 4.0) / tau, (-12.0 * u + 6.0) / (tau * tau)
+        r = (h00 * self.r0_x + h10 * tau * self.v0_x + h01 * self.rf_x,
+             h00 * self.r0_y + h10 * tau * self.v0_y + h01 * self.rf_y)
+        rd = (d00 * self.r0_x + d10 * self.v0_x + d01 * self.rf_x, d00 * self.r0_y + d10 * self.v0_y + d01 * self.rf_y)
+        rdd = (a00 * self.r0_x + a10 * self.v0_x + a01 * self.rf_x, a00 * self.r0_y + a10 * self.v0_y + a01 * self.rf_y)
+        return r, rd, rdd
+
+    def reference(self, plan):
+        """``reference(t) -> (x_d, x_d_dot, x_d_ddot)`` [m, m/s, m/s^2]: the plan's hand path before
+        start_s, the handle plus the relative Hermite from it on (module docstring)."""
+        def evaluate(t):
+            t = float(t)
+            if t < self.start_s:
+                return plan.cartesian_reference(t)
+            h, hv, ha = predicted_handle(self.centre_x, self.centre_y, self.angle, self.velocity_x, self.velocity_y,
+                                         self.spin, self.offset_x, self.offset_y, t)
+            r, rd, rdd = self.relative(t)
+            return (np.array([h[0] + r[0], h[1] + r[1]]), np.array([hv[0] + rd[0], hv[1] + rd[1]]),
+                    np.array([ha[0] + rdd[0], ha[1] + rdd[1]]))
+        return evaluate
