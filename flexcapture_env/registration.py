@@ -33,24 +33,23 @@ interpreter (the ``module:`` prefix imports the package first).
   effort differ by up to 18 % and 98 %).
 * ``FlexCaptureTumbling-v0``: the non-cooperative task (issue 13): ``FlexCapture-v0``'s config,
   physics and scales (the same ``config_defaults``), the target's spin magnitude uniform in
-  [0, 20 deg/s] (``TUMBLING_SPIN_RATE_RANGE_RAD_S``, random sign), its drift uniform within
+  [0, 60 deg/s] (``TUMBLING_SPIN_RATE_RANGE_RAD_S``, random sign), its drift uniform within
   +-2 mm/s per axis (``TUMBLING_VELOCITY_RANGE_M_S``), ``observe_target_motion=True``, and the
   baseline plans on its phase-1 estimate of the target's motion, from pose samples with errors of
   2 mm and 0.5 deg std (``TUMBLING_TRACKING_NOISE``; assumed, the class of a close-range stereo
   camera; ``planning.target_estimation``: spin rate then known to 0.017 deg/s). The ranges
   were chosen on the baseline's curve (``python benchmarks/spin_sweep.py --task-episodes 100``,
-  40 seeds per rate, with this tracker): captured 100 % from 0 to 2 deg/s (the lowest tenth of
-  the range), 95-100 % to 5 deg/s, then falling to 77.5 % at 10, 62.5 % at 15 and 10 % at
-  20 deg/s, where the links deflect 13.4 mm at the tip (median max; 0.89 mm at rest). The
-  baseline so succeeds often but not always (74 of the id's first 100 episodes), and the range
-  leaves a learner room: at 15 deg/s (an upper end considered first) the baseline caught 88 of
-  100, too close to 100 % for a learned residual to show a gain of 15 points. At 20 deg/s the
-  handle (0.3 m from the centre of mass) moves at 2.1x the approach speed. The drift is kept
-  small, so the spin sets the difficulty: the intercept follows any drift below the approach
-  speed (0.05 m/s), and at 15 deg/s the drift's size barely matters (seeds 0..19 with +-2, 5,
-  10 mm/s drawn per axis: 11, 17, 18 of 20 captured, exact tracking; which seeds fail is set by
-  where the handle is on its circle). Its TimeLimit covers the latest intercept
-  (``capture_env.time_limit_bound_s``).
+  40 seeds per rate, with this tracker). The baseline matches the hand to a handle faster than
+  the grasp's 0.01 m/s (``planning.handle_matching``) and captures 100 % from 0 to 40 deg/s
+  (the handle at up to 0.21 m/s, 4x the approach speed), 70 % at 44, 15 % at 48 and none from
+  54 deg/s: there the relative approach, which starts with the handle up to half a metre round
+  its circle, has not closed when the capture timeout (3 s after the planned arrival) ends the
+  mission. Over [0, 60 deg/s] it so succeeds often but not always (79 of the id's first 100
+  episodes), which leaves a learner room. (Before the hand matched the handle, the range was
+  [0, 20 deg/s]: the rest-to-rest approach caught 100 % to 2 deg/s, 62.5 % at 15 and 10 % at
+  20, every miss the handle striking a hand at rest.) The drift is kept small, so the spin sets
+  the difficulty: the intercept follows any drift below the approach speed (0.05 m/s). Its
+  TimeLimit covers the latest intercept (``capture_env.time_limit_bound_s``).
 
 The settings above belong to the id's own config (the ``config_defaults`` kwarg): with
 ``config="paper_2link"`` (or any other config) ``FlexCapture-v0`` takes that config's step, control
@@ -77,7 +76,7 @@ ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2li
                "FlexCaptureTumbling-v0": "three_link"}
 #: FlexCaptureTumbling-v0's target motion (module docstring): spin magnitude [rad/s] (random sign),
 #: drift half-width per axis [m/s]
-TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(20.0))
+TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(60.0))
 TUMBLING_VELOCITY_RANGE_M_S = 0.002
 #: its baseline's phase-1 target tracker: position std [m], angle std [rad] (module docstring)
 TUMBLING_TRACKING_NOISE = (0.002, math.radians(0.5))

@@ -530,10 +530,12 @@ class FlexCaptureEnv(gym.Env):
 
     ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
     ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
-    [0, 20 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
+    [0, 60 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
     observed (``observe_target_motion=True``). The baseline estimates the target's motion from
-    noisy tracking (``target_tracking_noise``) and intercepts the coasting handle where that
-    estimate puts it (``mission``); the faster the spin, the later and harder the capture: ``python
+    noisy tracking (``target_tracking_noise``), intercepts the coasting handle where that
+    estimate puts it and, for a handle faster than the grasp closes at, follows it with the hand
+    from 2 s before the arrival (``mission``, ``planning.handle_matching``); the faster the spin,
+    the later and harder the capture: ``python
     benchmarks/spin_sweep.py --task-episodes 100`` gives the curve (the README's "A tumbling
     target").
 
@@ -681,7 +683,10 @@ class FlexCaptureEnv(gym.Env):
       physics_dt_s=0.005``. The target-motion kwargs and ``observe_target_motion`` are new and
       off by default (the same episodes).
     * ``FlexCaptureTumbling-v0`` (2026-12-16, new): the tumbling target above; with its motion
-      ranges at zero it reproduces ``FlexCapture-v0``'s baseline episodes (test).
+      ranges at zero it reproduces ``FlexCapture-v0``'s baseline episodes (test). Before any
+      release, the same day: the baseline matches the hand to a fast handle at the grasp, and
+      the spin range went from [0, 20 deg/s] to [0, 60 deg/s] (the rest-to-rest baseline caught
+      74 of the first 100 episodes of the old range, the matching one 79 of the new).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}
