@@ -700,16 +700,19 @@ def test_bad_target_motion_ranges_say_what_is_wrong(kwargs, match):
         make("FlexCapture-v0", **kwargs)
 
 
+@pytest.mark.parametrize("spin_rad_s", [0.005, np.deg2rad(20.0)])
 @pytest.mark.parametrize("engine", ["compiled", "reference"])
-def test_system_momentum_is_kept_through_a_tumbling_capture(engine):
-    """Issue 13, acceptance 1: a drifting, spinning target (slow enough for the static planner to
-    catch it), the zero-residual baseline through approach, impact, grasp and stabilisation:
-    ``system_momentum()`` of robot + target stays at its reset value to 1e-9 of the momentum
-    scale (the largest of the robot's generalized momenta and the target's momentum), with the
-    default integrator, in the compiled core and on the readable path."""
+def test_system_momentum_is_kept_through_a_tumbling_capture(engine, spin_rad_s):
+    """Issue 13, acceptance 1: a drifting, spinning target, the zero-residual baseline through
+    approach, impact, grasp and stabilisation - slow enough to be met at rest, and at 20 deg/s,
+    where the hand chases the handle to match its velocity: ``system_momentum()`` of robot +
+    target stays at its reset value to 1e-9 of the momentum scale (the largest of the robot's
+    generalized momenta and the target's momentum), with the default integrator, in the compiled
+    core and on the readable path."""
     env = make("FlexCapture-v0", engine=engine)
-    env.reset(seed=0, options={"target_velocity_m_s": (0.0005, -0.0003), "target_spin_rate_rad_s": 0.005})
+    env.reset(seed=0, options={"target_velocity_m_s": (0.0005, -0.0003), "target_spin_rate_rad_s": spin_rad_s})
     u = env.unwrapped
+    assert (u.task.mission.match is not None) == (spin_rad_s > 0.01)
     start = u.system_momentum()
     drift, scale = 0.0, float(np.max(np.abs(u.mission.world.target.momentum())))
     grasped = False
