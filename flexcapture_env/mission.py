@@ -132,7 +132,7 @@ class MissionHistory:
     phase: list = field(default_factory=list)
     contact_force: list = field(default_factory=list)
     hand: list = field(default_factory=list)
-    hand_reference: list = field(default_factory=list)
+    hand_reference: list = field(default_factory=list)  # the reference the baseline steers the hand to
     target_pose: list = field(default_factory=list)
     strain_energy: list = field(default_factory=list)
 
@@ -360,9 +360,16 @@ class CaptureMission:
         h.phase.append(int(self.phase))
         h.contact_force.append(w.contact_force.copy())
         h.hand.append(w.hand_state()[0][:2].copy())
-        h.hand_reference.append(self.plan.cartesian_reference(min(w.t, self.plan.duration_s))[0])
+        h.hand_reference.append(self._hand_reference(w.t))
         h.target_pose.append(w.target_pose())
         h.strain_energy.append(w.robot.strain_energy(w.q))
+
+    def _hand_reference(self, t: float) -> np.ndarray:
+        """The hand position the baseline steers to at t [m]: the planned path (held at its end),
+        or from the match's start on in phase 4 and after it the handle-matched reference."""
+        if self.match is not None and self.phase >= Phase.CAPTURE and t >= self.match.start_s:
+            return self.capture.reference(t)[0]
+        return self.plan.cartesian_reference(min(t, self.plan.duration_s))[0]
 
     # ------------------------------------------------------------------ the whole mission
     def run(self) -> MissionResult:

@@ -263,3 +263,10 @@ def test_the_hand_matches_a_fast_handle_and_the_grasp_closes():
     assert speed < 0.25 * handle_speed
     peaks = [m.result().metrics["peak_impact_force_N"] for m in (plain, matched)]
     assert peaks[1] < 0.2 * peaks[0]
+    # the history records the reference the hand was steered to: before the first contact the hand
+    # is within 0.1 mm of it (measured 0.03 mm), while it left the planned line by 18 cm to chase
+    result = matched.result()
+    t = np.asarray(result.history["t"])
+    before = t < result.contact_t[0]
+    deviation = np.hypot(*(np.asarray(result.history["hand"]) - np.asarray(result.history["hand_reference"])).T)
+    assert np.max(deviation[before]) < 1e-4
