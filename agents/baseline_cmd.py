@@ -7,8 +7,8 @@ Outputs in ``--out`` (default ``outputs/baseline_<config>``):
 * ``fig2_base_displacement.png`` - base x0, y0, theta0 against time (the paper's Fig. 2);
 * ``fig3_joint_torques.png`` - joint torques (the paper's Fig. 3), whole mission and approach;
 * ``hand_path.png`` - the scene (base, arm, target with its handle stem and centre of mass),
-  a zoom on the planned and flown hand path, and the hand's deviation from the plan [um];
-* ``tracking_error.png`` - |x - x_planned| of the hand (after the grasp: the plan's designed
+  a zoom on the planned and flown hand path, and the hand's deviation from its reference [um];
+* ``tracking_error.png`` - |x - x_ref| of the hand (after the grasp: the plan's designed
   overlap into the handle, drawn apart), ``tip_deflection.png``;
 * ``contact_force.png`` - contact force at the impact and the strain energy of the
   post-capture stabilisation (from the grasp on);

@@ -9,10 +9,12 @@ Shared conventions:
 * y labels name the quantity and its unit;
 * the hand path has an overview (base, arm, target with its handle stem and centre of mass) and
   a zoom on the approach, where the planned and flown paths and the handle are legible, plus the
-  hand's deviation from the plan in micrometres (the tracking difference, 0.004-0.06 mm in the
-  shipped configs, is far below what a metre-scale drawing shows).
+  hand's deviation from its reference in micrometres (the tracking difference, 0.004-0.06 mm in
+  the shipped configs, is far below what a metre-scale drawing shows).
 
-The tracking error of the hand, |x - x_planned|, is a tracking error only until the grasp: the
+The hand's reference x_ref is the planned path, and for a handle the hand matches
+(``planning.handle_matching``) the matched reference from the match's start on. The tracking
+error of the hand, |x - x_ref|, is a tracking error only until the grasp: the
 plan ends ``mission.contact_overlap_m`` inside the handle (so the hand touches it still moving),
 its reference runs on to that end after the grasp while the gripper stays on the handle's
 surface, and the difference grows to the overlap by design. ``tracking_error.png`` draws that
@@ -178,7 +180,7 @@ def plot_joint_torques(mission, result) -> Figure:
 
 
 def plot_tracking_error(mission, result) -> Figure:
-    """``tracking_error.png``: |x - x_planned| of the hand; until the grasp a tracking error, after
+    """``tracking_error.png``: |x - x_ref| of the hand; until the grasp a tracking error, after
     it the plan's designed overlap into the handle (module docstring), drawn apart with a note."""
     h = result.history
     t = h["t"]
@@ -203,9 +205,9 @@ def plot_tracking_error(mission, result) -> Figure:
                 f"reference runs on to the plan's end,\n{overlap_mm:g} mm inside the handle (the\n"
                 "overlap that makes the impact).", transform=ax.transAxes, fontsize=LEGEND_FONTSIZE, va="bottom",
                 bbox={"boxstyle": "round", "facecolor": "white", "edgecolor": "0.7"})
-    ax.set(title=f"{mission.config.name}: hand tracking error |x - x_planned| "
+    ax.set(title=f"{mission.config.name}: hand tracking error |x - x_ref| "
                  f"(approach RMS {M_TO_MM * result.metrics['tracking_rms_m']:.3g} mm)",
-           xlabel="t [s]", ylabel="hand position error |x - x_planned| [mm]")
+           xlabel="t [s]", ylabel="hand position error |x - x_ref| [mm]")
     _legend(ax, shading)
     return fig
 
@@ -376,13 +378,13 @@ def _zoom_panel(ax, mission, result, planned: np.ndarray, zoom, deviation_mm: fl
     ax.set_xlim(*zoom[0])
     ax.set_ylim(*zoom[1])
     ax.set_aspect("equal")
-    ax.set(title=f"(b) zoom on the approach\nflown = planned within {deviation_mm:.2g} mm, see (c)", xlabel="x [m]",
+    ax.set(title=f"(b) zoom on the approach\nflown = reference within {deviation_mm:.2g} mm, see (c)", xlabel="x [m]",
            ylabel="y [m]")
     ax.legend(fontsize=LEGEND_FONTSIZE, ncol=2, **LEGEND_BELOW)
 
 
 def _deviation_panel(ax, result, dev_um: np.ndarray, before: np.ndarray, first_contact: float) -> None:
-    """(c): hand - planned hand in the plane [um] before the first contact, by phase."""
+    """(c): hand - reference hand in the plane [um] before the first contact, by phase."""
     phase = result.history["phase"]
     for p, style in ((Phase.APPROACH, {"color": "k", "lw": 1.6}), (Phase.CAPTURE, {"color": "#b22222", "ls": "--"})):
         mask = before & (phase == p)
@@ -390,8 +392,8 @@ def _deviation_panel(ax, result, dev_um: np.ndarray, before: np.ndarray, first_c
             ax.plot(dev_um[mask, 0], dev_um[mask, 1], label=f"{p.name.lower()} phase", zorder=3, **style)
     ax.plot(0, 0, "+", color=PLAN_COLOR, ms=8, mew=1, zorder=2, label="on the plan")
     ax.set_aspect("equal", adjustable="datalim")
-    ax.set(title=f"(c) hand - planned hand, tracking deviation\nbefore the first contact (t < {first_contact:.3f} s)",
-           xlabel="x - x_planned [\u00b5m]", ylabel="y - y_planned [\u00b5m]")
+    ax.set(title=f"(c) hand - reference hand, tracking deviation\nbefore the first contact (t < {first_contact:.3f} s)",
+           xlabel="x - x_ref [\u00b5m]", ylabel="y - y_ref [\u00b5m]")
     ax.legend(fontsize=LEGEND_FONTSIZE, ncol=3, **LEGEND_BELOW)
 
 
