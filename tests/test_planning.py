@@ -328,8 +328,6 @@ def test_the_matched_reference_starts_on_the_plan_and_ends_at_rest_on_the_aim_re
     at the end of the relative Hermite the hand sits on the plan's aim offset from the predicted
     handle (capture point - handle at T) and moves with the handle; its derivatives are those of
     its position (central differences)."""
-    from flexcapture_env.planning.handle_matching import predicted_handle
-
     mission = _matched_mission()
     match, plan, aimed = mission.match, mission.plan, mission.aimed
     ref = match.reference(plan)
@@ -337,9 +335,8 @@ def test_the_matched_reference_starts_on_the_plan_and_ends_at_rest_on_the_aim_re
     for got, want in zip(ref(ts)[:2], plan.cartesian_reference(ts)[:2]):
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
     end = ts + match.duration_s
-    target = (*aimed.pose, *aimed.velocity, *aimed.config.handle_offset_m)
-    h_end, hv_end, _ = predicted_handle(*target, end)
-    offset = np.asarray(mission.capture_point) - predicted_handle(*target, T)[0]
+    h_end, hv_end, _ = aimed.handle_motion_at(end)
+    offset = np.asarray(mission.capture_point) - aimed.handle_motion_at(T)[0]
     x, xv, _ = ref(end)
     np.testing.assert_allclose(x - h_end, offset, rtol=0, atol=1e-12)
     np.testing.assert_allclose(xv, hv_end, rtol=0, atol=1e-12)

@@ -46,10 +46,15 @@ class TargetBody:
         x, y, theta = self.pose
         return self._handle_of(x, y, theta)
 
-    def _handle_of(self, x: float, y: float, theta: float) -> np.ndarray:
+    def _arm(self, theta: float) -> tuple[float, float]:
+        """R(theta) handle_offset: the handle from the centre of mass at attitude theta [m]."""
         ox, oy = self.config.handle_offset_m
         c, s = math.cos(theta), math.sin(theta)
-        return np.array([x + (c * ox - s * oy), y + (s * ox + c * oy)])
+        return c * ox - s * oy, s * ox + c * oy
+
+    def _handle_of(self, x: float, y: float, theta: float) -> np.ndarray:
+        rx, ry = self._arm(theta)
+        return np.array([x + rx, y + ry])
 
     @property
     def moving(self) -> bool:
@@ -61,6 +66,16 @@ class TargetBody:
         a straight line, the body turns about it at its spin rate) [m]."""
         x, y, theta = self.pose + t * self.velocity
         return self._handle_of(x, y, theta)
+
+    def handle_motion_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(position [m], velocity [m/s], acceleration [m/s^2]) of the handle after coasting for t [s]
+        (``handle_point_at``'s position; r = R(theta) offset turning at omega: v + omega E r,
+        -omega^2 r)."""
+        x, y, theta = self.pose + t * self.velocity
+        rx, ry = self._arm(theta)
+        vx, vy, omega = self.velocity
+        return (np.array([x + rx, y + ry]), np.array([vx - omega * ry, vy + omega * rx]),
+                np.array([-omega * omega * rx, -omega * omega * ry]))
 
     def point_velocity(self, point: np.ndarray) -> np.ndarray:
         """Velocity (x, y) [m/s] of the body point at ``point``: v + omega E (point - com)."""

@@ -9,8 +9,9 @@ t_s = max(T - lead, 0) and follows
 
     x_d(t) = h(t) + r(t),
 
-h the handle of the coasting target as phase 1 estimated it (centre c0 + v t, angle
-theta0 + omega t: h = c + R(theta) o, h' = v + omega E (h - c), h'' = -omega^2 (h - c)), and r the
+h the handle of the coasting target as phase 1 estimated it (``TargetBody.handle_motion_at``:
+centre c0 + v t, angle theta0 + omega t, h = c + R(theta) o, h' = v + omega E (h - c),
+h'' = -omega^2 (h - c)), and r the
 hand's position relative to the handle, a cubic Hermite over [t_s, t_s + tau], tau = K (T - t_s):
 
     r(t_s) = x_plan(t_s) - h(t_s),      r'(t_s) = v_plan(t_s) - h'(t_s)   (continuous with the plan),
@@ -41,9 +42,11 @@ by the rest-to-rest approach, the paper's mission unchanged.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
+
+from flexcapture_env.model.target import TargetBody
 
 #: the packed parameters (``HandleMatch.packed``; ``_reference_kernel.matched_reference`` reads them)
 MATCH_FIELDS = ("start_s", "duration_s", "r0_x", "r0_y", "v0_x", "v0_y", "rf_x", "rf_y",
@@ -51,38 +54,21 @@ MATCH_FIELDS = ("start_s", "duration_s", "r0_x", "r0_y", "v0_x", "v0_y", "rf_x",
 N_MATCH = len(MATCH_FIELDS)
 
 
-def predicted_handle(centre_x: float, centre_y: float, angle: float, velocity_x: float, velocity_y: float,
-                     spin: float, offset_x: float, offset_y: float, t: float):
-    """(position, velocity, acceleration) of the handle of a coasting target at time t [s]: each a
-    pair of floats [m, m/s, m/s^2] (module docstring)."""
-    th = angle + spin * t
-    c = math.cos(th)
-    s = math.sin(th)
-    rx = c * offset_x - s * offset_y
-    ry = s * offset_x + c * offset_y
-    return ((centre_x + t * velocity_x + rx, centre_y + t * velocity_y + ry),
-            (velocity_x - spin * ry, velocity_y + spin * rx),
-            (-spin * spin * rx, -spin * spin * ry))
-
-
-def target_motion(aimed) -> tuple[float, ...]:
-    """(centre x, y, angle, velocity x, y, spin, handle offset x, y) of a ``TargetBody`` as floats:
-    the arguments of :func:`predicted_handle` before t."""
-    return (float(aimed.pose[0]), float(aimed.pose[1]), float(aimed.pose[2]), float(aimed.velocity[0]),
-            float(aimed.velocity[1]), float(aimed.velocity[2]), *(float(o) for o in aimed.config.handle_offset_m))
-
-
-def needs_match(aimed, arrival_s: float, max_relative_speed_m_s: float) -> bool:
+def needs_match(aimed: TargetBody, arrival_s: float, max_relative_speed_m_s: float) -> bool:
     """Whether the handle of ``aimed`` will move faster at the planned arrival [s] than the grasp
     closes at (``capture.max_relative_speed_m_s``): only then does a hand at rest miss it. A slower
     handle (a drift of mm/s, a slow spin) is met at rest, like a target at rest."""
-    _, (vx, vy), _ = predicted_handle(*target_motion(aimed), arrival_s)
-    return math.hypot(vx, vy) > max_relative_speed_m_s
+    _, velocity, _ = aimed.handle_motion_at(arrival_s)
+    return math.hypot(*velocity) > max_relative_speed_m_s
 
 
 @dataclass(frozen=True)
 class HandleMatch:
-    """The matched hand reference of one mission (module docstring); times from the mission start [s]."""
+    """The matched hand reference of one mission (module docstring); times from the mission start [s].
+
+    ``target`` is a copy of the estimated target at the mission start (the world moves its own):
+    its ``handle_motion_at`` is the predicted handle h.
+    """
 
     start_s: float
     duration_s: float
@@ -92,32 +78,27 @@ class HandleMatch:
     v0_y: float
     rf_x: float
     rf_y: float
-    centre_x: float
-    centre_y: float
-    angle: float
-    velocity_x: float
-    velocity_y: float
-    spin: float
-    offset_x: float
-    offset_y: float
+    target: TargetBody = field(compare=False)
 
     @classmethod
-    def for_plan(cls, plan, aimed, capture_point, lead_s: float, settle_factor: float) -> HandleMatch:
+    def for_plan(cls, plan, aimed: TargetBody, capture_point, lead_s: float, settle_factor: float) -> HandleMatch:
         """The match of ``plan`` (a ``CapturePlan``) onto the handle of ``aimed`` (the estimated
         ``TargetBody`` at the mission start), aiming at ``capture_point`` relative to the handle."""
         T = plan.duration_s
         ts = max(T - lead_s, 0.0)
-        target = target_motion(aimed)
+        target = TargetBody(aimed.config, aimed.pose.astype(float), aimed.velocity.astype(float))
         p, v, _ = (np.asarray(z, dtype=float) for z in plan.cartesian_reference(ts))
-        (hx, hy), (hvx, hvy), _ = predicted_handle(*target, ts)
-        (hTx, hTy), _, _ = predicted_handle(*target, T)
-        return cls(ts, settle_factor * (T - ts), float(p[0]) - hx, float(p[1]) - hy, float(v[0]) - hvx,
-                   float(v[1]) - hvy, float(capture_point[0]) - hTx, float(capture_point[1]) - hTy, *target)
+        h, hv, _ = target.handle_motion_at(ts)
+        hT = target.handle_motion_at(T)[0]
+        return cls(ts, settle_factor * (T - ts), float(p[0] - h[0]), float(p[1] - h[1]), float(v[0] - hv[0]),
+                   float(v[1] - hv[1]), float(capture_point[0] - hT[0]), float(capture_point[1] - hT[1]), target)
 
     @property
     def packed(self) -> np.ndarray:
         """The parameters in ``MATCH_FIELDS`` order, for the compiled twin."""
-        return np.array([getattr(self, name) for name in MATCH_FIELDS], dtype=float)
+        t = self.target
+        return np.array([self.start_s, self.duration_s, self.r0_x, self.r0_y, self.v0_x, self.v0_y, self.rf_x,
+                         self.rf_y, *t.pose, *t.velocity, *t.config.handle_offset_m], dtype=float)
 
     def relative(self, t: float):
         """(r, r', r'') of the hand relative to the handle at t >= start_s, each a pair of floats."""
@@ -143,8 +124,7 @@ class HandleMatch:
             t = float(t)
             if t < self.start_s:
                 return plan.cartesian_reference(t)
-            h, hv, ha = predicted_handle(self.centre_x, self.centre_y, self.angle, self.velocity_x, self.velocity_y,
-                                         self.spin, self.offset_x, self.offset_y, t)
+            h, hv, ha = self.target.handle_motion_at(t)
             r, rd, rdd = self.relative(t)
             return (np.array([h[0] + r[0], h[1] + r[1]]), np.array([hv[0] + rd[0], hv[1] + rd[1]]),
                     np.array([ha[0] + rdd[0], ha[1] + rdd[1]]))
