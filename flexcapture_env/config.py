@@ -731,7 +731,8 @@ class MissionConfig(Section):
                                         "m", "nonnegative", default=0.02)
     capture_controller: str = param("controller around contact: impedance (eq. 17-18) or computed_torque",
                                     choices=("impedance", "computed_torque"), default="impedance")
-    capture_timeout_s: float = param("no grasp this long after the planned arrival fails the mission",
+    capture_timeout_s: float = param("no grasp this long after the planned arrival (a matched handle's: the end "
+                                     "of the relative approach) fails the mission",
                                      "s", "positive", default=3.0)
     match_lead_s: float = param("a moving target: the capture controller follows the predicted handle from this "
                                 "long before the planned arrival (``planning.handle_matching``; 0 = never)", "s",

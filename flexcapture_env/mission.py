@@ -39,12 +39,14 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    ``match_lead_s`` before the planned arrival on the impedance law follows the predicted
    handle and approaches it relatively, decelerating to rest on the plan's aim offset
    (``planning.handle_matching``): the hand meets the handle at a few cm/s, not at its speed.
+   Such a mission's planned arrival (``arrival_s``) is the end of that relative approach, up
+   to ``(match_settle_factor - 1) match_lead_s`` after the plan's.
 5. ``STABILISE`` (phase 5): hold the joints where the grasp left them and damp the links, with a
    model that includes the grasped target, for ``stabilise_duration_s``; then ``DONE`` if every
    joint has come to rest (``stabilised_joint_rate_rad_s``), else ``FAILED``.
 
 ``FAILED`` ends the mission on a world failure (force limit, escaped target) or when no grasp
-closes within ``capture_timeout_s`` of the planned arrival; ``failure`` says why for people,
+closes within ``capture_timeout_s`` of the planned arrival (``arrival_s``); ``failure`` says why for people,
 ``failure_code`` (``MISSION_FAILURE_CODES``) for programs. The controllers use the estimated
 model (the config's model error); the world is the true plant.
 
@@ -79,9 +81,9 @@ MIN_APPROACH_S = 0.5
 #: intercept of a moving target (``CaptureMission._intercepts``): the capture time to this [s]
 INTERCEPT_TOL_S = 1e-6
 #: the scan for the first root of f(T) = travel(T) / v - T [s]: f changes by at most
-#: (aim speed / v + 1) per second (0.37 m/s at the tumbling id's top spin of 60 deg/s, 0.35 m from
-#: the centre of mass, over 0.05 m/s: 8.3 /s), so a dip of f below zero narrower than this step
-#: (a grazing pass of the handle, < 0.4 s of approach time) may be passed over for the next root
+#: (aim speed / v + 1) per second (0.73 m/s at the tumbling id's top spin of 120 deg/s, 0.35 m from
+#: the centre of mass, over 0.05 m/s: 15.7 /s), so a dip of f below zero narrower than this step
+#: (a grazing pass of the handle, < 0.8 s of approach time) may be passed over for the next root
 INTERCEPT_SCAN_STEP_S = 0.05
 #: a spinning target's earliest intercept out of the arm's reach: the later capture times tried,
 #: this much of the target's turn apart [rad] (36 per turn; each try is one plan, ~10 ms), for
@@ -282,10 +284,18 @@ class CaptureMission:
         return self.phase in (Phase.DONE, Phase.FAILED)
 
     @property
+    def arrival_s(self) -> float:
+        """The planned arrival at the handle [s], from which the capture timeout counts: the plan's
+        end, or for a matched handle the end of the relative approach (``HandleMatch.end_s``)."""
+        if self.match is None:
+            return self.plan.duration_s
+        return max(self.plan.duration_s, self.match.end_s)
+
+    @property
     def time_limit_s(self) -> float:
-        """Longest the mission can last: plan, capture timeout, stabilisation."""
+        """Longest the mission can last: arrival, capture timeout, stabilisation."""
         s = self.settings
-        return self.plan.duration_s + s.capture_timeout_s + s.stabilise_duration_s
+        return self.arrival_s + s.capture_timeout_s + s.stabilise_duration_s
 
     def measured_force(self) -> np.ndarray:
         """The wrist force sensor: the contact force on the hand over the last control period [N]."""
@@ -325,7 +335,7 @@ class CaptureMission:
         if self.phase == Phase.CAPTURE:
             if w.grasped:
                 self._start_stabilise()
-            elif w.t > self.plan.duration_s + s.capture_timeout_s:
+            elif w.t > self.arrival_s + s.capture_timeout_s:
                 self._fail(TIMEOUT, f"no grasp within {s.capture_timeout_s:g} s of the planned arrival")
         elif self.phase == Phase.STABILISE and w.t >= w.record.capture_time_s + s.stabilise_duration_s - 1e-9:
             rate = float(np.max(np.abs(w.qd[self.plant.joint_slice])))

@@ -270,3 +270,20 @@ def test_the_hand_matches_a_fast_handle_and_the_grasp_closes():
     before = t < result.contact_t[0]
     deviation = np.hypot(*(np.asarray(result.history["hand"]) - np.asarray(result.history["hand_reference"])).T)
     assert np.max(deviation[before]) < 1e-4
+
+
+def test_a_matched_capture_timeout_counts_from_the_end_of_the_relative_approach():
+    """At 48 deg/s the handle (0.25 m/s) starts the match 2 s before the plan's arrival T half a
+    metre round its circle; the relative approach ends at rest on the aim 4 s after T
+    (``match_settle_factor`` 3 x ``match_lead_s`` 2 s from T - 2 s), so the grasp closes after
+    T + ``capture_timeout_s``, where a timeout counted from T gave up on every such chase."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    mission = CaptureMission(cfg, target=_moving_target(cfg, 0.0, 0.0, np.deg2rad(48.0)))
+    T, match = mission.plan.duration_s, mission.match
+    assert match.end_s == pytest.approx(T + 4.0, rel=1e-12)
+    assert mission.arrival_s == match.end_s
+    assert mission.time_limit_s == pytest.approx(match.end_s + cfg.mission.capture_timeout_s
+                                                 + cfg.mission.stabilise_duration_s, rel=1e-12)
+    result = mission.run()
+    assert result.success, mission.failure
+    assert result.metrics["capture_time_s"] > T + cfg.mission.capture_timeout_s

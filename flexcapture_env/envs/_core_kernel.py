@@ -63,9 +63,9 @@ P_OBSERVE, P_APPROACH, P_CAPTURE, P_STABILISE, P_DONE, P_FAILED = range(6)
 (M_PHASE, M_PLAN_T, M_TIME_LIMIT, M_CAP_X, M_CAP_Y, M_CART_X0, M_CART_Y0, M_CART_DX, M_CART_DY, M_Q0_X, M_Q0_Y,
  M_Q0_TH, M_D0, M_D_PREV, M_WAS_GRASPED, M_PREV_PEAK, M_TRUNCATED, M_ENDED, M_MAX_ATT, M_TRACK_SQ, M_TRACK_N,
  M_EFFORT, M_RING_HEAD, M_RING_N, M_LAST_T, M_LAST_QX, M_LAST_QY, M_STRAIN, M_HAND_X, M_HAND_Y, M_HAND_VX,
- M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W, M_MATCH_ON) = range(37)
+ M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W, M_MATCH_ON, M_ARRIVAL) = range(38)
 #: the moving handle's match (``planning.handle_matching.HandleMatch.packed``, its start first) from here
-M_MATCH = 37
+M_MATCH = 38
 N_MISSION = M_MATCH + N_MATCH
 #: M_STATUS: how a divergence came about (the readable path's exception), 0 none
 STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
@@ -164,7 +164,7 @@ def _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, se
             for a in range(joints.shape[0]):
                 theta_hold[a] = q[joints[a]]
             ms[M_PHASE] = P_STABILISE
-        elif t > ms[M_PLAN_T] + settings[S_TIMEOUT]:
+        elif t > ms[M_ARRIVAL] + settings[S_TIMEOUT]:
             ms[M_PHASE] = P_FAILED
             wk._fail(ws, wk.FAIL_TIMEOUT, 0.0, t)
     elif ms[M_PHASE] == P_STABILISE and t >= ws[wk.W_CAPTURE_T] + settings[S_STABILISE_T] - 1e-9:

@@ -45,6 +45,7 @@ from flexcapture_env.mission import (
     intercept_horizon_s,
 )
 from flexcapture_env.naming import quote_with_hints
+from flexcapture_env.planning.handle_matching import overrun_bound_s
 from flexcapture_env.planning.target_estimation import TrackingSensor
 from flexcapture_env.sim.capture import ContactTooStiff
 from flexcapture_env.sim.stepper import INTEGRATORS, SimulationDiverged
@@ -248,7 +249,8 @@ def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0), ranges: Rand
     """Upper bound of ``CaptureMission.time_limit_s`` over the handle box (the planned duration
     from the hand's start to the farthest corner, plus capture timeout and stabilisation); with
     ``ranges`` of a moving target, the latest intercept at the fastest drift
-    (``mission.intercept_horizon_s`` plus ``INTERCEPT_MAX_WAIT_S``) where that is longer."""
+    (``mission.intercept_horizon_s`` plus ``INTERCEPT_MAX_WAIT_S``) where that is longer, plus
+    the latest end of a handle match after it (``handle_matching.overrun_bound_s``)."""
     m = config.mission
     hand0 = rigid_hand_start(config)
     half = np.broadcast_to(np.asarray(position_range_m, dtype=float), (2,))
@@ -265,6 +267,8 @@ def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0), ranges: Rand
                              f"a drift of {drift:.4g} m/s, at least the approach speed {m.approach_speed_m_s:g} m/s: "
                              f"the baseline would give up on such targets (no bounded intercept); narrow the range")
         approach = max(approach, intercept_horizon_s(config, far, drift) + INTERCEPT_MAX_WAIT_S)
+        if m.capture_controller == "impedance" and m.match_lead_s > 0:  # a matched arrival is later
+            approach += overrun_bound_s(m.match_lead_s, m.match_settle_factor)
     return approach + m.capture_timeout_s + m.stabilise_duration_s
 
 
@@ -530,7 +534,7 @@ class FlexCaptureEnv(gym.Env):
 
     ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
     ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
-    [0, 60 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
+    [0, 120 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
     observed (``observe_target_motion=True``). The baseline estimates the target's motion from
     noisy tracking (``target_tracking_noise``), intercepts the coasting handle where that
     estimate puts it and, for a handle faster than the grasp closes at, follows it with the hand
@@ -612,7 +616,8 @@ class FlexCaptureEnv(gym.Env):
 
     ## Episode end
     *terminated* when the mission is DONE (captured and stabilised, ``info["is_success"]``) or
-    FAILED; *truncated* at the mission's time limit (plan + capture timeout + stabilisation).
+    FAILED; *truncated* at the mission's time limit (planned arrival, ``CaptureMission.arrival_s``,
+    + capture timeout + stabilisation).
     ``info["failure"]``: ``force_limit`` (contact force over ``capture.max_contact_force_N``),
     ``escaped`` (target beyond the reach), ``timeout`` (no grasp within the capture timeout),
     ``not_stabilised`` (joints still moving after phase 5), ``diverged`` (the simulator or a
@@ -686,7 +691,10 @@ class FlexCaptureEnv(gym.Env):
       ranges at zero it reproduces ``FlexCapture-v0``'s baseline episodes (test). Before any
       release, the same day: the baseline matches the hand to a fast handle at the grasp, and
       the spin range went from [0, 20 deg/s] to [0, 60 deg/s] (the rest-to-rest baseline caught
-      74 of the first 100 episodes of the old range, the matching one 79 of the new).
+      74 of the first 100 episodes of the old range, the matching one 79 of the new); then a
+      matched capture's timeout counts from the end of the hand's relative approach, not the
+      plan's arrival (up to 4 s later, so its episodes are longer), and the range went to
+      [0, 120 deg/s] (81 of the first 100 captured).
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}

@@ -27,11 +27,13 @@ initial relative speed - a few cm/s, like the static approach's last centimetres
 handle's full speed. Defaults ``mission.match_lead_s`` = 2 s and ``match_settle_factor`` = 3,
 measured on ``FlexCaptureTumbling-v0`` (20 seeds per rate): with them 20 of 20 captures at 2, 5,
 10, 15, 20 and 30 deg/s, against 10 of 20 at 20 deg/s with a lead of 1 s (the relative approach
-then still fast at contact), and 10 % of 40 at 20 deg/s without matching. The limit: the capture timeout
-(``mission.capture_timeout_s`` after the planned arrival) ends a relative approach that has not
-closed, which from ~45 deg/s (the handle starting up to half a metre round its circle) it has not
-(``benchmarks/spin_sweep.py``). The Cartesian impedance that follows the handle is not
-reactionless: the base turns by up to ~0.1 rad during the chase of a fast handle.
+then still fast at contact), and 10 % of 40 at 20 deg/s without matching. The hand so arrives at
+the handle at t_s + tau (:attr:`HandleMatch.end_s`), up to (K - 1) lead = 4 s after the plan's
+arrival T (:func:`overrun_bound_s`): a matched mission's capture timeout counts from there
+(``CaptureMission.arrival_s``). Counted from T, it cut the relative approach of every handle
+faster than ~45 deg/s short (the handle starting up to half a metre round its circle: no contact
+at all at 48 deg/s and above). The Cartesian impedance that follows the handle is not
+reactionless: the base turns by up to ~0.15 rad during the chase of a fast handle.
 
 :class:`HandleMatch` is the readable law (scalar math, the order of the compiled twin
 ``planning._reference_kernel.matched_reference``; ``tests/test_planning.py`` holds them equal).
@@ -60,6 +62,13 @@ def needs_match(aimed: TargetBody, arrival_s: float, max_relative_speed_m_s: flo
     handle (a drift of mm/s, a slow spin) is met at rest, like a target at rest."""
     _, velocity, _ = aimed.handle_motion_at(arrival_s)
     return math.hypot(*velocity) > max_relative_speed_m_s
+
+
+def overrun_bound_s(lead_s: float, settle_factor: float) -> float:
+    """How long after the plan's arrival T a match's relative approach can end, at most [s]:
+    tau - (T - t_s) = (K - 1)(T - t_s) with T - t_s <= ``lead_s`` (``mission.match_lead_s``),
+    K = ``settle_factor`` (``mission.match_settle_factor``); 0 when K <= 1."""
+    return max(settle_factor - 1.0, 0.0) * lead_s
 
 
 @dataclass(frozen=True)
@@ -92,6 +101,11 @@ class HandleMatch:
         hT = target.handle_motion_at(T)[0]
         return cls(ts, settle_factor * (T - ts), float(p[0] - h[0]), float(p[1] - h[1]), float(v[0] - hv[0]),
                    float(v[1] - hv[1]), float(capture_point[0] - hT[0]), float(capture_point[1] - hT[1]), target)
+
+    @property
+    def end_s(self) -> float:
+        """When the relative approach ends, the hand at rest on the aim relative to the handle [s]."""
+        return self.start_s + self.duration_s
 
     @property
     def packed(self) -> np.ndarray:
