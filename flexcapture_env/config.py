@@ -734,12 +734,20 @@ class MissionConfig(Section):
     capture_timeout_s: float = param("no grasp this long after the planned arrival (a matched handle's: the end "
                                      "of the relative approach) fails the mission",
                                      "s", "positive", default=3.0)
-    match_lead_s: float = param("a moving target: the capture controller follows the predicted handle from this "
-                                "long before the planned arrival (``planning.handle_matching``; 0 = never)", "s",
-                                "nonnegative", default=2.0)
-    match_settle_factor: float = param("a moving target: the hand's approach relative to the handle lasts this "
-                                       "many times the lead, decelerating to rest on the aim", "", "positive",
-                                       default=3.0)
+    match_duration_s: float = param("a handle faster than the grasp closes at: the hand's co-rotating approach from "
+                                    "the standoff to the handle lasts this long (``planning.handle_matching``; "
+                                    "0 = never match)", "s", "nonnegative", default=2.0)
+    match_standoff_m: float = param("... the approach plan ends at rest this far out from the handle along its "
+                                    "stem, outside the body's swept disc", "m", "positive", default=0.1)
+    match_gap_m: float = param("... the co-rotating approach ends with the gripper this far from the handle "
+                               "(inside the capture envelope)", "m", "nonnegative", default=0.003)
+    match_blend_s: float = param("... then the hand stops turning with the target over this long, moving on "
+                                 "with the handle's centre", "s", "nonnegative", default=0.2)
+    match_creep_m_s: float = param("... and closes on the handle at this speed relative to it (below the "
+                                   "grasp's relative-speed limit)", "m/s", "positive", default=0.005)
+    match_clearance_m: float = param("... every planned hand position keeps the gripper this far from the "
+                                     "predicted target's body (else a later arrival is taken)", "m",
+                                     "nonnegative", default=0.005)
     stabilise_duration_s: float = param("phase 5 length after the grasp", "s", "positive", default=2.0)
     stabilised_joint_rate_rad_s: float = param("success needs every joint slower than this at the end of "
                                                "phase 5", "rad/s", "positive", default=0.05)

@@ -34,18 +34,22 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    force - or, with ``capture_controller: computed_torque``, plain tracking continues (the
    comparison of issue 4). The plan ends ``contact_overlap_m`` inside the handle, so the hand
    touches it still moving: an impact, as in the paper. The grasp closes by the world's
-   capture condition. A handle that will move faster than the grasp closes at
-   (``capture.max_relative_speed_m_s``) would strike a hand that arrives at rest, so from
-   ``match_lead_s`` before the planned arrival on the impedance law follows the predicted
-   handle and approaches it relatively, decelerating to rest on the plan's aim offset
-   (``planning.handle_matching``): the hand meets the handle at a few cm/s, not at its speed.
-   Such a mission's planned arrival (``arrival_s``) is the end of that relative approach, up
-   to ``(match_settle_factor - 1) match_lead_s`` after the plan's.
+   capture condition. A handle that moves faster than the grasp closes at
+   (``capture.max_relative_speed_m_s``) would strike a hand that waits at rest, and the hand
+   must keep clear of the target's body (no contact surface: touching it fails the capture), so
+   such a mission is matched (``planning.handle_matching``): the approach ends at rest on a
+   standoff ``match_standoff_m`` out from the handle along its stem at T, the earliest arrival
+   whose planned hand path keeps ``match_clearance_m`` from the predicted body
+   (``_matched_arrivals``; the later arrivals over the same wait as the intercept); from T the
+   impedance law follows a reference that turns with the target down the stem to the handle,
+   stops turning and creeps onto it at ``match_creep_m_s``. Its planned arrival (``arrival_s``)
+   is the end of that blend, ``match_duration_s + match_blend_s`` after T.
 5. ``STABILISE`` (phase 5): hold the joints where the grasp left them and damp the links, with a
    model that includes the grasped target, for ``stabilise_duration_s``; then ``DONE`` if every
    joint has come to rest (``stabilised_joint_rate_rad_s``), else ``FAILED``.
 
-``FAILED`` ends the mission on a world failure (force limit, escaped target) or when no grasp
+``FAILED`` ends the mission on a world failure (force limit, escaped target, the gripper against
+the target's body) or when no grasp
 closes within ``capture_timeout_s`` of the planned arrival (``arrival_s``); ``failure`` says why for people,
 ``failure_code`` (``MISSION_FAILURE_CODES``) for programs. The controllers use the estimated
 model (the config's model error); the world is the true plant.
@@ -66,9 +70,10 @@ from flexcapture_env.config import Config
 from flexcapture_env.control import CaptureController, ComputedTorqueController, StabilizationController
 from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.model.robot import FlexibleSpaceRobot
-from flexcapture_env.model.target import TargetBody
+from flexcapture_env.model.target import TargetBody, body_distance_m
 from flexcapture_env.planning import plan_capture_trajectory
-from flexcapture_env.planning.handle_matching import HandleMatch, needs_match
+from flexcapture_env.planning.handle_matching import HandleMatch, needs_match, standoff_point
+from flexcapture_env.planning.trig_spline import CartesianTrigSpline
 from flexcapture_env.sim.capture import WORLD_FAILURE_CODES, CaptureWorld
 
 #: failure codes of the mission besides the world's (``WORLD_FAILURE_CODES``): no grasp within
@@ -81,9 +86,10 @@ MIN_APPROACH_S = 0.5
 #: intercept of a moving target (``CaptureMission._intercepts``): the capture time to this [s]
 INTERCEPT_TOL_S = 1e-6
 #: the scan for the first root of f(T) = travel(T) / v - T [s]: f changes by at most
-#: (aim speed / v + 1) per second (0.73 m/s at the tumbling id's top spin of 120 deg/s, 0.35 m from
-#: the centre of mass, over 0.05 m/s: 15.7 /s), so a dip of f below zero narrower than this step
-#: (a grazing pass of the handle, < 0.8 s of approach time) may be passed over for the next root
+#: (aim speed / v + 1) per second (0.92 m/s at the tumbling id's top spin of 150 deg/s, 0.35 m from
+#: the centre of mass, over 0.05 m/s: 19.3 /s), so a dip of f below zero narrower than this step
+#: (a grazing pass of the handle, < 1 s of approach time) may be passed over for the next root; the
+#: matched missions' arrivals (``_matched_arrivals``) are scanned on the same grid
 INTERCEPT_SCAN_STEP_S = 0.05
 #: a spinning target's earliest intercept out of the arm's reach: the later capture times tried,
 #: this much of the target's turn apart [rad] (36 per turn; each try is one plan, ~10 ms), for
@@ -91,6 +97,13 @@ INTERCEPT_SCAN_STEP_S = 0.05
 #: handle comes round to every point of its circle; at slower spin it moves the less)
 INTERCEPT_RETRY_ANGLE_RAD = np.deg2rad(10.0)
 INTERCEPT_MAX_WAIT_S = 40.0
+#: a matched mission's clearance check (``CaptureMission._clear``): the planned hand path sampled
+#: this often [s] (the body's corner moves up to 1.9 cm in it at 150 deg/s; the hand near the handle,
+#: where the check matters, a few mm relative to the body), and this long past the match's end [s]
+CLEARANCE_STEP_S = 0.02
+CLEARANCE_AFTER_S = 0.5
+#: the approach to the standoff keeps half the standoff from the handle but in its last this long [s]
+MATCH_APPROACH_KEEP_OUT_S = 0.5
 
 
 def aim_offset_m(config: Config) -> float:
@@ -241,17 +254,106 @@ class CaptureMission:
             if needed <= t:  # reachable by t at the approach speed: arrive at t, a little slower
                 yield aim, t
 
+    def _matched(self) -> bool:
+        """Whether this mission meets the handle by ``planning.handle_matching`` (a handle faster
+        than the grasp closes at, the impedance capture controller, ``match_duration_s`` > 0)."""
+        s = self.settings
+        return s.capture_controller == "impedance" and s.match_duration_s > 0 and self.aimed.moving and \
+            needs_match(self.aimed, self.config.capture.max_relative_speed_m_s)
+
+    def _matched_arrivals(self, hand0: np.ndarray) -> Iterator[float]:
+        """Arrival times T at the standoff of a matched mission, earliest first: every
+        ``INTERCEPT_SCAN_STEP_S`` from ``MIN_APPROACH_S`` to the intercept horizon plus
+        ``INTERCEPT_MAX_WAIT_S``, those the approach reaches by T whose hand reference keeps clear
+        of the predicted target (``_clear``)."""
+        s = self.settings
+        v = s.approach_speed_m_s
+        drift = float(np.hypot(*self.aimed.velocity[:2]))
+        if drift >= v:
+            raise ValueError(f"no intercept: the target drifts at {drift:.4g} m/s, at least the approach speed "
+                             f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
+        distance = float(np.hypot(*(self.aimed.handle_point() - hand0))) + s.match_standoff_m
+        last = intercept_horizon_s(self.config, distance, drift) + INTERCEPT_MAX_WAIT_S
+        for k in range(int(np.ceil((last - MIN_APPROACH_S) / INTERCEPT_SCAN_STEP_S)) + 1):
+            T = MIN_APPROACH_S + k * INTERCEPT_SCAN_STEP_S
+            standoff = standoff_point(self.aimed, T, s.match_standoff_m)
+            if float(np.hypot(*(standoff - hand0))) / v <= T and self._clear(hand0, standoff, T):
+                yield T
+
+    def _clear(self, hand0: np.ndarray, standoff: np.ndarray, T: float) -> bool:
+        """Whether the hand reference of a matched arrival at T keeps clear of the predicted target
+        (``_approach_clear``, ``match_clearance_m``), sampled every ``CLEARANCE_STEP_S``: the
+        straight approach to the standoff (rest to rest, ``CartesianTrigSpline``: the planned line;
+        ``_planned_hand_path`` checks the hand path of the plan itself) and the match's reference
+        to ``CLEARANCE_AFTER_S`` past its end."""
+        aimed = self.aimed
+        t = np.arange(0.0, T, CLEARANCE_STEP_S)
+        if not self._approach_clear(t, CartesianTrigSpline(hand0, standoff, 0.0, T).evaluate(t)[0], T):
+            return False
+        match = HandleMatch.for_arrival(aimed, T, self.settings, self.config.contact.gripper_radius_m)
+        reference = match.reference(None)
+        t = np.arange(T, match.end_s + CLEARANCE_AFTER_S, CLEARANCE_STEP_S)
+        points = np.array([reference(tk)[0] for tk in t])
+        return bool(np.min(body_distance_m(aimed.config.size_m, aimed.pose + t[:, None] * aimed.velocity, points))
+                    >= self.config.contact.gripper_radius_m + self.settings.match_clearance_m)
+
+    def _approach_clear(self, t: np.ndarray, points: np.ndarray, T: float) -> bool:
+        """Whether hand positions ``points`` (K, 2) at times ``t`` (K,) of an approach that ends at T
+        keep the gripper ``match_clearance_m`` from the predicted target's body, and half the
+        standoff from its handle but in the last ``MATCH_APPROACH_KEEP_OUT_S``."""
+        s, aimed = self.settings, self.aimed
+        keep = self.config.contact.gripper_radius_m + s.match_clearance_m
+        if np.min(body_distance_m(aimed.config.size_m, aimed.pose + t[:, None] * aimed.velocity, points)) < keep:
+            return False
+        far = t <= T - MATCH_APPROACH_KEEP_OUT_S
+        handles = np.array([aimed.handle_point_at(tk) for tk in t[far]]).reshape(-1, 2)
+        return not (handles.size and np.min(np.hypot(*(points[far] - handles).T))
+                    < keep + aimed.config.handle_radius_m + 0.5 * s.match_standoff_m)
+
+    def _planned_hand_path(self, plan, q0: np.ndarray, t: np.ndarray) -> np.ndarray:
+        """The hand positions (K, 2) [m] the plan's joint reference gives at times t (rigid links,
+        the base pose interpolated between the plan's predicted knot poses): between its knots the
+        joint spline's hand leaves the planned line, by up to ~9 cm near a stretched arm."""
+        q = np.array(q0, dtype=float)
+        q[self.model.flex_slice] = 0.0
+        base = np.column_stack([np.interp(t, plan.knot_times, plan.knot_base_poses[:, k]) for k in range(3)])
+        points = np.empty((t.size, 2))
+        for k, tk in enumerate(t):
+            q[:3] = base[k]
+            q[list(plan.joint_indices)] = plan.joint_reference(tk)[0]
+            points[k] = self.model.end_effector(q)[:2]
+        return points
+
     def _plan_and_build(self, q0: np.ndarray) -> None:
         hand0 = self.plant.end_effector(q0)[:2]
+        s = self.settings
+        self.match: HandleMatch | None = None
         if not self.aimed.moving:  # phase 1: observation
             self.capture_point, duration = self._aim(self.aimed.handle_point(), hand0)
-            self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration,
-                                                mode=self.settings.plan_mode)
-        else:  # intercept: aim where the handle will be at the end of the approach
+            self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration, mode=s.plan_mode)
+        elif self._matched():  # the standoff outside the body, then the co-rotating approach
             first: ValueError | None = None
+            for T in self._matched_arrivals(hand0):
+                standoff = standoff_point(self.aimed, T, s.match_standoff_m)
+                try:
+                    self.plan = plan_capture_trajectory(self.model, q0, standoff, T, mode=s.plan_mode)
+                except ValueError as err:  # out of reach: try a later arrival
+                    first = first or err
+                    continue
+                t = np.arange(0.0, T, CLEARANCE_STEP_S)
+                if not self._approach_clear(t, self._planned_hand_path(self.plan, q0, t), T):
+                    continue  # the joint spline's hand leaves the line towards the target
+                self.capture_point = standoff
+                self.match = HandleMatch.for_arrival(self.aimed, T, s, self.config.contact.gripper_radius_m)
+                break
+            else:
+                raise ValueError(f"no intercept that keeps clear of the target's body within reach; the baseline "
+                                 f"gives up (the earliest clear one out of reach: {first})") from first
+        else:  # intercept: aim where the handle will be at the end of the approach
+            first = None
             for aim, duration in self._intercepts(hand0):
                 try:
-                    self.plan = plan_capture_trajectory(self.model, q0, aim, duration, mode=self.settings.plan_mode)
+                    self.plan = plan_capture_trajectory(self.model, q0, aim, duration, mode=s.plan_mode)
                     self.capture_point = aim
                     break
                 except ValueError as err:  # this aim is out of reach: try the handle further round
@@ -261,15 +363,8 @@ class CaptureMission:
                                  f"up (the earliest intercept: {first})") from first
         self.tracking = ComputedTorqueController.from_config(self.config, self.plan.joint_reference, model=self.model)
         # the impedance law follows the rest of the planned hand path (same approach speed as tracking);
-        # for a moving target, from match.start_s on, the predicted handle (planning.handle_matching)
-        s = self.settings
-        self.match: HandleMatch | None = None
-        reference = self.plan.cartesian_reference
-        if s.capture_controller == "impedance" and s.match_lead_s > 0 and self.aimed.moving and \
-                needs_match(self.aimed, self.plan.duration_s, self.config.capture.max_relative_speed_m_s):
-            self.match = HandleMatch.for_plan(self.plan, self.aimed, self.capture_point, s.match_lead_s,
-                                              s.match_settle_factor)
-            reference = self.match.reference(self.plan)
+        # a matched mission's from match.start_s on (planning.handle_matching)
+        reference = self.plan.cartesian_reference if self.match is None else self.match.reference(self.plan)
         self.capture = CaptureController.from_config(self.config, reference, model=self.model)
         self.stabilise: StabilizationController | None = None
         self.phase = Phase.APPROACH

@@ -85,7 +85,7 @@ ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2li
                "FlexCaptureTumbling-v0": "three_link"}
 #: FlexCaptureTumbling-v0's target motion (module docstring): spin magnitude [rad/s] (random sign),
 #: drift half-width per axis [m/s]
-TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(120.0))
+TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(150.0))
 TUMBLING_VELOCITY_RANGE_M_S = 0.002
 #: its baseline's phase-1 target tracker: position std [m], angle std [rad] (module docstring)
 TUMBLING_TRACKING_NOISE = (0.002, math.radians(0.5))

@@ -215,10 +215,11 @@ def test_world_period_replays_the_readable_world(name: str, dt: float, integrato
 # --------------------------------------------------------------------------------------------
 # Whole episodes: the core against the readable per-robot path
 # --------------------------------------------------------------------------------------------
-def _episode_pair(env_kwargs: dict, seeds, residual_seed: int | None, max_steps: int = 2000):
+def _episode_pair(env_kwargs: dict, seeds, residual_seed: int | None, max_steps: int = 2000,
+                  endings: list | None = None):
     """Run the readable ``CaptureTask`` and the core (N = len(seeds) robots) side by side on the
     same seeded episodes and actions; yield per-step (label, core, readable) arrays to compare
-    and the end infos."""
+    and the end infos (each episode's failure appended to ``endings``, None for a success)."""
     from gymnasium.utils import seeding
 
     from flexcapture_env.envs.batched import BatchedCapture
@@ -252,6 +253,8 @@ def _episode_pair(env_kwargs: dict, seeds, residual_seed: int | None, max_steps:
             assert core.truncated()[i] == task.truncated, label
             assert core.failure(i) == task.failure, label
             if task.ended:
+                if endings is not None:
+                    endings.append(task.failure)
                 ref_info, core_info = task.end_info(), core.end_info(i)
                 if task.failure != "diverged":  # the core names a divergence in its own words
                     assert core_info["failure_detail"] == ref_info["failure_detail"], label
@@ -350,6 +353,24 @@ def test_core_equals_the_readable_path_with_a_tumbling_target(residual_seed, rel
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"],
                                  "target_velocity_range_m_s": 0.0005, "target_spin_rate_range_rad_s": (0.002, 0.008),
                                  "observe_target_motion": True}, [0, 1, 2], residual_seed), rel_tol)
+
+
+def test_core_equals_the_readable_path_through_a_matched_capture_and_a_collision() -> None:
+    """Issue 13: fast spins (the matched mission: standoff, co-rotating approach, blend, creep) and the
+    rest-to-rest intercept (``match_duration_s: 0``) at the same spins, where the target's body
+    strikes the waiting hand (``collision``): the core equals the readable path, failures and their
+    details included."""
+    from flexcapture_env.registration import ENV_KWARGS
+
+    kwargs = {**ENV_KWARGS["FlexCapture-v0"], "target_spin_rate_range_rad_s": (0.35, 0.7),
+              "observe_target_motion": True}
+    endings: list = []
+    _assert_pairs(_episode_pair({"config": "three_link", **kwargs}, [0, 1], None, max_steps=4000, endings=endings))
+    assert endings == [None, None]
+    plain = load_config("three_link", overrides={"mission": {"match_duration_s": 0.0}})
+    endings = []
+    _assert_pairs(_episode_pair({"config": plain, **kwargs}, [0, 1, 2], None, max_steps=4000, endings=endings))
+    assert "collision" in endings, endings
 
 
 @pytest.mark.parametrize("n_robots", [1, 8])  # the serial and the threaded core step (PARALLEL_MIN_ROBOTS)

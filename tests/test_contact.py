@@ -11,7 +11,14 @@ from flexcapture_env import FlexibleSpaceRobot, load_config
 from flexcapture_env.config import CaptureConfig, ContactConfig, TargetConfig
 from flexcapture_env.model.contact import evaluate_contact, hunt_crossley_normal_force, restitution
 from flexcapture_env.model.target import TargetBody
-from flexcapture_env.sim.capture import ESCAPED, FORCE_LIMIT, WORLD_FAILURE_CODES, CaptureWorld, ContactTooStiff
+from flexcapture_env.sim.capture import (
+    COLLISION,
+    ESCAPED,
+    FORCE_LIMIT,
+    WORLD_FAILURE_CODES,
+    CaptureWorld,
+    ContactTooStiff,
+)
 
 NO_GRASP = CaptureConfig(max_relative_speed_m_s=1e-9)
 
@@ -48,7 +55,8 @@ def world_for_impact(name, anchored, speed, friction=0.0, stiffness=None, subste
     direction = np.array([np.cos(hand[2]), np.sin(hand[2])])  # handle straight ahead of the hand
     gap0 = 5e-4
     handle = hand[:2] + direction * (contact.gripper_radius_m + 0.01 + gap0)
-    tcfg = TargetConfig(mass_kg=20.0, inertia_kgm2=2.0, size_m=(0.4, 0.4), handle_position_m=tuple(handle),
+    # a handle without a body to speak of (1 mm square inside the pin): the gripper never meets it
+    tcfg = TargetConfig(mass_kg=20.0, inertia_kgm2=2.0, size_m=(0.001, 0.001), handle_position_m=tuple(handle),
                         handle_offset_m=(0.0, 0.0), handle_radius_m=0.01, anchored=anchored)
     target = TargetBody.at_rest(tcfg)
     if anchored:
@@ -307,4 +315,56 @@ def test_unknown_failure_code_is_refused():
     world, _ = world_for_impact("three_link", anchored=True, speed=0.04)
     with pytest.raises(ValueError, match="unknown failure code"):
         world.record.fail("broke", "something")
-    assert WORLD_FAILURE_CODES == ("force_limit", "escaped") and world.record.failure_code is None
+    assert WORLD_FAILURE_CODES == ("force_limit", "escaped", "collision") and world.record.failure_code is None
+
+
+# ------------------------------------------------------------------ the target's body (issue 13)
+def test_body_distance_is_the_rectangle_s_signed_distance_and_the_kernel_s_twin():
+    """``body_distance_m``: the signed distance to the turned rectangle (exact values: a face, a
+    corner, the centre), and ``_contact_kernel.body_distance`` equals it to 1e-15 m on random points
+    and poses (trigonometry may differ in its last bit between numpy and libm)."""
+    from flexcapture_env.model.target import body_distance_m
+    from flexcapture_env.sim import _contact_kernel as ck
+
+    size = (0.5, 0.3)
+    assert body_distance_m(size, (1.0, 2.0, 0.0), (1.4, 2.0)) == pytest.approx(0.15, abs=1e-15)  # face
+    assert body_distance_m(size, (0.0, 0.0, 0.0), (0.55, 0.55)) == pytest.approx(np.hypot(0.3, 0.4), abs=1e-15)
+    assert body_distance_m(size, (0.0, 0.0, 0.3), (0.0, 0.0)) == pytest.approx(-0.15, abs=1e-15)  # the depth
+    turned = (0.0, 0.0, np.pi / 2)  # the long side along y now
+    assert body_distance_m(size, turned, (0.0, 0.3)) == pytest.approx(0.05, abs=1e-15)
+    rng = np.random.default_rng(3)
+    tgt = np.array([20.0, 1.0, 0.0, 0.0, -0.3, 0.5 * size[0], 0.5 * size[1]])
+    for _ in range(200):
+        pose = rng.uniform([-1, -1, -7], [1, 1, 7])
+        point = rng.uniform(-1.5, 1.5, 2)
+        want = body_distance_m(size, pose, point)
+        assert ck.body_distance(tgt, pose, point[0], point[1]) == pytest.approx(want, abs=1e-15)
+    poses = rng.uniform([-1, -1, -7], [1, 1, 7], (50, 3))
+    points = rng.uniform(-1.5, 1.5, (50, 2))
+    np.testing.assert_array_equal(body_distance_m(size, poses, points),
+                                  [body_distance_m(size, a, b) for a, b in zip(poses, points)])
+
+
+def test_the_body_moving_into_the_gripper_fails_the_capture_when_geometry_says():
+    """A target translating at v with its face d0 beyond the gripper's surface: the collision is
+    recorded at the first check at or after t* = d0 / v (the start of a control period, the hand far
+    from the handle), with the overlap v t - d0 it then has."""
+    cfg = load_config("three_link")
+    robot = FlexibleSpaceRobot(cfg)
+    q0, qd0 = robot.zero_state()
+    hand = robot.end_effector(q0)[:2]
+    d0, v, period, n_sub = 0.0037, 0.05, 0.01, 10  # t* = 74 ms: the check at 80 ms sees 0.3 mm
+    half = 0.25
+    com = hand + np.array([half + cfg.contact.gripper_radius_m + d0, 0.0])
+    tcfg = TargetConfig(mass_kg=20.0, inertia_kgm2=0.83, size_m=(2 * half, 2 * half), handle_position_m=(0.0, 0.0),
+                        handle_offset_m=(0.0, 0.3), handle_radius_m=0.01)
+    target = TargetBody(tcfg, np.array([com[0], com[1], 0.0]), np.array([-v, 0.0, 0.0]))
+    world = CaptureWorld(robot, target, cfg.contact, cfg.capture, period / n_sub, q0, qd0)
+    while not world.done:
+        world.step(np.zeros(robot.n_joints), n_sub)
+        assert world.t < 0.2, "no collision"
+    t_check = np.ceil(d0 / v / period - 1e-9) * period
+    assert world.record.failure_code == COLLISION == "collision"
+    assert world.t == pytest.approx(t_check, abs=1e-12)
+    overlap = float(world.record.failure.split(" mm deep")[0].split()[-1]) * 1e-3
+    assert overlap == pytest.approx(v * t_check - d0, abs=5e-6)  # the message gives it to 0.01 mm

@@ -374,7 +374,8 @@ def test_observation_scales_set_the_entries_and_the_base_costs():
 def test_failure_codes():
     """The env's codes: the mission's (each from the mission itself, tests/test_mission.py and
     tests/test_contact.py), then its own."""
-    assert FAILURE_CODES == ("force_limit", "escaped", "timeout", "not_stabilised", "diverged", "time_limit")
+    assert FAILURE_CODES == ("force_limit", "escaped", "collision", "timeout", "not_stabilised", "diverged",
+                             "time_limit")
 
 
 def test_force_limit_failure_terminates_with_metrics():
@@ -704,11 +705,12 @@ def test_bad_target_motion_ranges_say_what_is_wrong(kwargs, match):
 @pytest.mark.parametrize("engine", ["compiled", "reference"])
 def test_system_momentum_is_kept_through_a_tumbling_capture(engine, spin_rad_s):
     """Issue 13, acceptance 1: a drifting, spinning target, the zero-residual baseline through
-    approach, impact, grasp and stabilisation - slow enough to be met at rest, and at 20 deg/s,
-    where the hand chases the handle to match its velocity: ``system_momentum()`` of robot +
-    target stays at its reset value to 1e-9 of the momentum scale (the largest of the robot's
-    generalized momenta and the target's momentum), with the default integrator, in the compiled
-    core and on the readable path."""
+    approach, grasp and stabilisation - slow enough to be met at rest (through an impact), and at
+    20 deg/s, where the hand turns with the target and creeps onto the handle (the grasp closes
+    before the gripper touches it: the target's spin goes into the robot at the grasp):
+    ``system_momentum()`` of robot + target stays at its reset value to 1e-9 of the momentum
+    scale (the largest of the robot's generalized momenta and the target's momentum), with the
+    default integrator, in the compiled core and on the readable path."""
     env = make("FlexCapture-v0", engine=engine)
     env.reset(seed=0, options={"target_velocity_m_s": (0.0005, -0.0003), "target_spin_rate_rad_s": spin_rad_s})
     u = env.unwrapped
@@ -724,7 +726,8 @@ def test_system_momentum_is_kept_through_a_tumbling_capture(engine, spin_rad_s):
         grasped = grasped or bool(world.grasped)
         if terminated or truncated:
             break
-    assert grasped and info["peak_impact_force_N"] > 1.0, info  # the impact and the grasp happened
+    assert grasped, info
+    assert (info["peak_impact_force_N"] > 1.0) == (u.task.mission.match is None), info  # the slow one: an impact
     assert drift <= 1e-9 * scale, f"momentum drift {drift:.3e} > 1e-9 x {scale:.3e}"
 
 
@@ -785,12 +788,12 @@ def test_tumbling_id_at_rest_reproduces_flexcapture_v0():
 
 
 def test_tumbling_id_draws_a_drifting_spinning_target_and_observes_it():
-    """The registered ranges: spin magnitude in [0, 120 deg/s] of either sign, drift within
+    """The registered ranges: spin magnitude in [0, 150 deg/s] of either sign, drift within
     +-2 mm/s per axis; the observation carries the target's motion (docstring)."""
     from flexcapture_env.registration import TUMBLING_SPIN_RATE_RANGE_RAD_S, TUMBLING_VELOCITY_RANGE_M_S
 
     env = make("FlexCaptureTumbling-v0")
-    assert TUMBLING_SPIN_RATE_RANGE_RAD_S == pytest.approx((0.0, np.deg2rad(120.0)), rel=1e-15)
+    assert TUMBLING_SPIN_RATE_RANGE_RAD_S == pytest.approx((0.0, np.deg2rad(150.0)), rel=1e-15)
     assert set(env.unwrapped.layout.slices) >= {"target_attitude", "handle_velocity", "target_spin_rate"}
     spins = []
     for seed in range(10):

@@ -17,6 +17,8 @@ from flexcapture_env.mission import (
     CaptureMission,
     Phase,
 )
+from flexcapture_env.model.target import TargetBody
+from flexcapture_env.planning.handle_matching import standoff_point
 
 CONFIGS = ("three_link", "paper_2link")
 
@@ -109,6 +111,8 @@ def test_cli_errors_are_one_line(capsys, monkeypatch):
 # ------------------------------------------------------------------ failures the mission reports
 #: the env's 5 ms physics step: these tests check how a mission ends, not the physics
 FAST_STEP = {"simulation": {"dt_s": 0.005}}
+#: the intercept planner alone: no handle match (the rest-to-rest approach to where the handle will be)
+UNMATCHED = {**FAST_STEP, "mission": {"match_duration_s": 0.0}}
 
 
 def test_no_grasp_within_the_capture_timeout_fails_with_timeout():
@@ -135,7 +139,7 @@ def test_run_to_the_time_limit_fails_with_timeout(monkeypatch):
     monkeypatch.setattr(CaptureMission, "time_limit_s", property(lambda self: 0.05))
     result = mission.run()
     assert result.failure_code == TIMEOUT and result.failure == "time limit" and mission.phase == Phase.FAILED
-    assert MISSION_FAILURE_CODES == ("force_limit", "escaped", "timeout", "not_stabilised")
+    assert MISSION_FAILURE_CODES == ("force_limit", "escaped", "collision", "timeout", "not_stabilised")
 
 
 # ------------------------------------------------------------------ a moving target (issue 13)
@@ -151,10 +155,12 @@ def test_a_moving_target_is_intercepted_where_its_handle_will_be():
     """The plan of a drifting, spinning target ends where the coasting handle will be at the plan's
     end (less the gripper and handle radii along the approach, plus the overlap: the same aim as for a
     target at rest), with the duration that aim's length takes at the approach speed; and the
-    capture at 4 deg/s succeeds (aiming at the handle's start position, none in 20 seeds did at 2)."""
+    capture at 1.5 deg/s (the handle slower than the grasp's limit: not matched) succeeds (aiming at
+    the handle's start position, none in 20 seeds did at 2 deg/s)."""
     cfg = load_config("three_link", overrides=FAST_STEP)
-    target = _moving_target(cfg, 0.001, -0.0005, np.deg2rad(4.0))
+    target = _moving_target(cfg, 0.001, -0.0005, np.deg2rad(1.5))
     mission = CaptureMission(cfg, target=target)
+    assert mission.match is None
     duration = mission.plan.duration_s
     hand0 = mission.plant.end_effector(mission.world.q)[:2]
     predicted = target.handle_point_at(duration)
@@ -194,8 +200,9 @@ def test_a_handle_faster_than_the_approach_is_met_at_the_earliest_capture_time()
     """At 15 deg/s the handle (0.3 m from the centre of mass) moves at 0.079 m/s, faster than the
     0.05 m/s approach, so the fixed point of the approach time does not attract; the intercept is
     the first root of needed(T) - T: no earlier capture time is reachable in time (checked every
-    10 ms from the shortest approach), and at T the approach takes T."""
-    cfg = load_config("three_link", overrides=FAST_STEP)
+    10 ms from the shortest approach), and at T the approach takes T (the intercept planner of
+    unmatched missions: ``match_duration_s: 0``)."""
+    cfg = load_config("three_link", overrides=UNMATCHED)
     target = _moving_target(cfg, 0.0, 0.0, np.deg2rad(15.0))
     mission = CaptureMission(cfg, target=target)
     T = mission.plan.duration_s
@@ -210,10 +217,10 @@ def test_a_handle_faster_than_the_approach_is_met_at_the_earliest_capture_time()
 def test_an_intercept_out_of_reach_waits_for_the_handle_to_come_round():
     """At -12 deg/s the earliest intercept puts the handle out of the reactionless arm's reach (the
     planner refuses it); the baseline takes the first later capture time, every 10 deg of the
-    target's turn, whose aim the planner accepts and the approach reaches in time."""
+    target's turn, whose aim the planner accepts and the approach reaches in time (unmatched)."""
     from flexcapture_env.planning import plan_capture_trajectory
 
-    cfg = load_config("three_link", overrides=FAST_STEP)
+    cfg = load_config("three_link", overrides=UNMATCHED)
     target = _moving_target(cfg, 0.0, 0.0, np.deg2rad(-12.0))
     mission = CaptureMission(cfg, target=target)
     hand0 = mission.history.hand[0]
@@ -240,50 +247,53 @@ def _first_contact_relative_speed(mission) -> tuple[float, bool]:
     return (np.nan if speed is None else speed), mission.result().success
 
 
-def test_the_hand_matches_a_fast_handle_and_the_grasp_closes():
+def test_the_hand_matches_a_fast_handle_from_outside_and_the_grasp_closes():
     """At 20 deg/s the handle moves at 0.105 m/s, 10x the grasp's relative-speed limit (0.01 m/s).
-    The rest-to-rest approach (``match_lead_s: 0``) meets it at nearly the handle's speed (measured
-    0.098 m/s) and the grasp never closes (timeout); following the predicted handle from 2 s before
-    the arrival, the hand meets it at 0.019 m/s and the grasp closes, with a tenth of the peak force."""
+    The rest-to-rest intercept (``match_duration_s: 0``) waits where the handle will pass: the
+    handle or the body strikes the hand and the capture fails. The matched mission arrives at rest on
+    the standoff outside the body, turns with the target down the stem and creeps onto the handle:
+    the grasp closes with the hand within the limit of the handle, and the gripper stays clear of
+    the body throughout."""
     cfg = load_config("three_link", overrides=FAST_STEP)
     spin = np.deg2rad(20.0)
     target = _moving_target(cfg, 0.0, 0.0, spin)
     handle_speed = float(np.hypot(*target.point_velocity(target.handle_point())))
     assert handle_speed == pytest.approx(spin * 0.3, rel=1e-9)
-    plain = CaptureMission(load_config("three_link", overrides={**FAST_STEP, "mission": {"match_lead_s": 0.0}}),
+    plain = CaptureMission(load_config("three_link", overrides={**FAST_STEP, "mission": {"match_duration_s": 0.0}}),
                            target=_moving_target(cfg, 0.0, 0.0, spin))
     assert plain.match is None
     plain_speed, plain_ok = _first_contact_relative_speed(plain)
-    assert not plain_ok and plain.failure_code == "timeout"
-    assert plain_speed > 0.8 * handle_speed
+    assert not plain_ok and plain.failure_code in ("timeout", "collision")
     matched = CaptureMission(cfg, target=target)
-    assert matched.match is not None and matched.match.start_s == pytest.approx(matched.plan.duration_s - 2.0)
+    assert matched.match is not None and matched.match.start_s == matched.plan.duration_s
+    np.testing.assert_allclose(matched.plan.cartesian_reference(matched.plan.duration_s)[0],
+                               standoff_point(matched.aimed, matched.plan.duration_s, cfg.mission.match_standoff_m),
+                               rtol=0, atol=1e-12)
     speed, ok = _first_contact_relative_speed(matched)
     assert ok, matched.failure
-    assert speed < 0.25 * handle_speed
-    peaks = [m.result().metrics["peak_impact_force_N"] for m in (plain, matched)]
-    assert peaks[1] < 0.2 * peaks[0]
-    # the history records the reference the hand was steered to: before the first contact the hand
-    # is within 0.1 mm of it (measured 0.03 mm), while it left the planned line by 18 cm to chase
+    assert np.isnan(speed) or speed < cfg.capture.max_relative_speed_m_s
     result = matched.result()
-    t = np.asarray(result.history["t"])
-    before = t < result.contact_t[0]
-    deviation = np.hypot(*(np.asarray(result.history["hand"]) - np.asarray(result.history["hand_reference"])).T)
-    assert np.max(deviation[before]) < 1e-4
+    h = result.history
+    clearance = [TargetBody(cfg.target, np.asarray(pose, float)).body_distance_m(hand)
+                 for pose, hand, phase in zip(h["target_pose"], h["hand"], h["phase"]) if phase < 3]
+    assert min(clearance) > cfg.contact.gripper_radius_m
+    # the history records the reference the hand was steered to: until the grasp the hand is within
+    # 1 mm of it (measured 0.46 mm), also while the reference turns with the target after the plan
+    before = np.asarray(h["phase"]) < 3
+    deviation = np.hypot(*(np.asarray(h["hand"]) - np.asarray(h["hand_reference"])).T)
+    assert np.max(deviation[before]) < 1e-3
 
 
-def test_a_matched_capture_timeout_counts_from_the_end_of_the_relative_approach():
-    """At 48 deg/s the handle (0.25 m/s) starts the match 2 s before the plan's arrival T half a
-    metre round its circle; the relative approach ends at rest on the aim 4 s after T
-    (``match_settle_factor`` 3 x ``match_lead_s`` 2 s from T - 2 s), so the grasp closes after
-    T + ``capture_timeout_s``, where a timeout counted from T gave up on every such chase."""
+def test_a_matched_capture_timeout_counts_from_the_end_of_the_blend():
+    """A matched mission's planned arrival is the end of its blend, ``match_duration_s +
+    match_blend_s`` after the plan's end T; the capture timeout and the time limit count from it."""
     cfg = load_config("three_link", overrides=FAST_STEP)
     mission = CaptureMission(cfg, target=_moving_target(cfg, 0.0, 0.0, np.deg2rad(48.0)))
-    T, match = mission.plan.duration_s, mission.match
-    assert match.end_s == pytest.approx(T + 4.0, rel=1e-12)
+    T, match, s = mission.plan.duration_s, mission.match, cfg.mission
+    assert match.end_s == pytest.approx(T + s.match_duration_s + s.match_blend_s, rel=1e-12)
     assert mission.arrival_s == match.end_s
-    assert mission.time_limit_s == pytest.approx(match.end_s + cfg.mission.capture_timeout_s
-                                                 + cfg.mission.stabilise_duration_s, rel=1e-12)
+    assert mission.time_limit_s == pytest.approx(match.end_s + s.capture_timeout_s + s.stabilise_duration_s,
+                                                 rel=1e-12)
     result = mission.run()
     assert result.success, mission.failure
-    assert result.metrics["capture_time_s"] > T + cfg.mission.capture_timeout_s
+    assert T < result.metrics["capture_time_s"] < mission.arrival_s + s.capture_timeout_s

@@ -309,7 +309,7 @@ def _matched_mission(spin_deg: float = 15.0, drift=(0.001, -0.0005)):
 
 def test_the_matched_reference_kernel_equals_the_readable_law():
     """``_reference_kernel.matched_reference`` gives bitwise the values of ``HandleMatch.reference``
-    from its start on, through the Hermite and after it."""
+    from its start on: the co-rotating Hermite, the blend, the creep and after it."""
     from flexcapture_env.planning._reference_kernel import matched_reference
 
     mission = _matched_mission()
@@ -317,31 +317,52 @@ def test_the_matched_reference_kernel_equals_the_readable_law():
     readable = match.reference(mission.plan)
     packed = match.packed
     p, v, a = np.empty(2), np.empty(2), np.empty(2)
-    for t in np.linspace(match.start_s, match.start_s + 1.2 * match.duration_s, 301):
+    for t in np.linspace(match.start_s, match.end_s + 1.0, 301):
         matched_reference(t, packed, p, v, a)
         for got, want in zip((p, v, a), readable(t)):
             assert np.array_equal(got, want), t
 
 
-def test_the_matched_reference_starts_on_the_plan_and_ends_at_rest_on_the_aim_relative_to_the_handle():
-    """At its start the matched reference continues the planned hand path (position and velocity);
-    at the end of the relative Hermite the hand sits on the plan's aim offset from the predicted
-    handle (capture point - handle at T) and moves with the handle; its derivatives are those of
-    its position (central differences)."""
+def test_the_matched_reference_starts_at_rest_on_the_standoff_turns_with_the_target_and_creeps_onto_the_handle():
+    """At its start (the plan's arrival T) the reference sits at rest on the plan's end, the standoff
+    ``match_standoff_m`` out along the stem; until t1 = T + ``match_duration_s`` it turns with the
+    target and ends ``match_gap_m`` from the handle's surface on the stem's axis, moving with the
+    target's material point there plus the creep; after the blend it moves with the handle's centre
+    plus the creep (``match_creep_m_s``), then rests on the handle, ``contact_overlap_m`` into it; its
+    derivatives are those of its position (central differences)."""
     mission = _matched_mission()
-    match, plan, aimed = mission.match, mission.plan, mission.aimed
+    match, plan, aimed, cfg = mission.match, mission.plan, mission.aimed, mission.config
+    s = cfg.mission
     ref = match.reference(plan)
-    ts, T = match.start_s, plan.duration_s
-    for got, want in zip(ref(ts)[:2], plan.cartesian_reference(ts)[:2]):
-        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
-    end = ts + match.duration_s
-    h_end, hv_end, _ = aimed.handle_motion_at(end)
-    offset = np.asarray(mission.capture_point) - aimed.handle_motion_at(T)[0]
-    x, xv, _ = ref(end)
-    np.testing.assert_allclose(x - h_end, offset, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(xv, hv_end, rtol=0, atol=1e-12)
+    T = plan.duration_s
+    assert match.start_s == T
+    x, xv, _ = ref(T)
+    np.testing.assert_allclose(x, plan.cartesian_reference(T)[0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xv, 0.0, rtol=0, atol=1e-12)
+    h, _, _ = aimed.handle_motion_at(T)
+    c = (aimed.pose + T * aimed.velocity)[:2]
+    np.testing.assert_allclose(x - h, s.match_standoff_m * (h - c) / np.linalg.norm(h - c), rtol=0, atol=1e-12)
+    contact = cfg.contact.gripper_radius_m + cfg.target.handle_radius_m
+    t1 = T + s.match_duration_s
+    x, xv, _ = ref(t1)
+    h, hv, _ = aimed.handle_motion_at(t1)
+    c = (aimed.pose + t1 * aimed.velocity)[:2]
+    n = (h - c) / np.linalg.norm(h - c)
+    np.testing.assert_allclose(x - h, (contact + s.match_gap_m) * n, rtol=0, atol=1e-12)
+    omega = aimed.velocity[2]
+    turning = aimed.velocity[:2] + omega * np.array([-(x - c)[1], (x - c)[0]])  # v + omega E (x - c)
+    np.testing.assert_allclose(xv, turning - s.match_creep_m_s * n, rtol=0, atol=1e-12)
+    t = match.end_s + 0.1
+    x, xv, _ = ref(t)
+    h, hv, _ = aimed.handle_motion_at(t)
+    np.testing.assert_allclose(np.linalg.norm(xv - hv), s.match_creep_m_s, rtol=1e-12)
+    late = match.end_s + 10.0
+    x, xv, _ = ref(late)
+    h, hv, _ = aimed.handle_motion_at(late)
+    np.testing.assert_allclose(np.linalg.norm(x - h), contact - s.contact_overlap_m, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(xv, hv, rtol=0, atol=1e-12)
     dt = 1e-5
-    for t in np.linspace(ts + 0.1, end + 1.0, 17):
+    for t in np.linspace(T + 0.05, match.end_s + 1.0, 23):
         x0, v0, a0 = ref(t)
         (xm, vm, _), (xp, vp, _) = ref(t - dt), ref(t + dt)
         np.testing.assert_allclose(v0, (xp - xm) / (2 * dt), rtol=0, atol=1e-7)

@@ -33,6 +33,7 @@ from flexcapture_env.planning._reference_kernel import spline_arrays
 from flexcapture_env.planning.handle_matching import N_MATCH
 from flexcapture_env.sim import _contact_kernel as ck
 from flexcapture_env.sim import _world_kernel as wk
+from flexcapture_env.sim.capture import collision_message
 from flexcapture_env.sim.stepper import INTEGRATORS
 
 
@@ -120,7 +121,7 @@ class BatchedCapture:
         self.q = np.zeros((n, n_dof))
         self.qd = np.zeros((n, n_dof))
         self.p = np.zeros((n, n_dof))
-        self.tgt = np.zeros((n, 5))
+        self.tgt = np.zeros((n, ck.N_TGT))
         self.ws = np.zeros((n, wk.N_WORLD))
         self.ms = np.zeros((n, core.N_MISSION))
         self.ms[:, core.M_ENDED] = 1.0  # no episode before the first reset (the core refuses to step it)
@@ -259,6 +260,8 @@ class BatchedCapture:
             reach = float(np.sum(self.tasks[i].mission.plant.params.length_m))
             return (f"target escaped: handle {value:.3f} m from joint 1, beyond the reach {reach:.3f} m + "
                     f"{cfg.capture.escape_margin_m:g} m at t = {t:.3f} s")
+        if code == wk.FAIL_COLLISION:
+            return collision_message(value, t)
         if code == wk.FAIL_TIMEOUT:
             return f"no grasp within {cfg.mission.capture_timeout_s:g} s of the planned arrival"
         if code == wk.FAIL_NOT_STABILISED:

@@ -266,9 +266,9 @@ def time_limit_bound_s(config: Config, position_range_m=(0.0, 0.0), ranges: Rand
             raise ValueError(f"{config.source}: target_velocity_range_m_s {ranges.target_velocity_range_m_s} allows "
                              f"a drift of {drift:.4g} m/s, at least the approach speed {m.approach_speed_m_s:g} m/s: "
                              f"the baseline would give up on such targets (no bounded intercept); narrow the range")
-        approach = max(approach, intercept_horizon_s(config, far, drift) + INTERCEPT_MAX_WAIT_S)
-        if m.capture_controller == "impedance" and m.match_lead_s > 0:  # a matched arrival is later
-            approach += overrun_bound_s(m.match_lead_s, m.match_settle_factor)
+        approach = max(approach, intercept_horizon_s(config, far + m.match_standoff_m, drift) + INTERCEPT_MAX_WAIT_S)
+        if m.capture_controller == "impedance" and m.match_duration_s > 0:  # a matched arrival is later
+            approach += overrun_bound_s(m.match_duration_s, m.match_blend_s)
     return approach + m.capture_timeout_s + m.stabilise_duration_s
 
 
@@ -534,12 +534,12 @@ class FlexCaptureEnv(gym.Env):
 
     ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
     ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
-    [0, 120 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
+    [0, 150 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
     observed (``observe_target_motion=True``). The baseline estimates the target's motion from
-    noisy tracking (``target_tracking_noise``), intercepts the coasting handle where that
-    estimate puts it and, for a handle faster than the grasp closes at, follows it with the hand
-    from 2 s before the arrival (``mission``, ``planning.handle_matching``); the faster the spin,
-    the later and harder the capture: ``python
+    noisy tracking (``target_tracking_noise``) and, for a handle faster than the grasp closes at,
+    arrives at rest on a standoff outside the target's body, turns with the target down the
+    handle's stem and creeps onto it (``mission``, ``planning.handle_matching``); the faster the
+    spin, the harder the chase: ``python
     benchmarks/spin_sweep.py --task-episodes 100`` gives the curve (the README's "A tumbling
     target").
 
@@ -619,7 +619,9 @@ class FlexCaptureEnv(gym.Env):
     FAILED; *truncated* at the mission's time limit (planned arrival, ``CaptureMission.arrival_s``,
     + capture timeout + stabilisation).
     ``info["failure"]``: ``force_limit`` (contact force over ``capture.max_contact_force_N``),
-    ``escaped`` (target beyond the reach), ``timeout`` (no grasp within the capture timeout),
+    ``escaped`` (target beyond the reach), ``collision`` (before the grasp the gripper touched the
+    target's body, which is no contact surface: only its handle is), ``timeout`` (no grasp within
+    the capture timeout),
     ``not_stabilised`` (joints still moving after phase 5), ``diverged`` (the simulator or a
     controller broke down: ``SimulationDiverged``, ``ContactTooStiff``, a singular hand Jacobian),
     ``time_limit`` (truncated); None otherwise. The registered ``max_episode_steps`` covers the
@@ -692,9 +694,11 @@ class FlexCaptureEnv(gym.Env):
       release, the same day: the baseline matches the hand to a fast handle at the grasp, and
       the spin range went from [0, 20 deg/s] to [0, 60 deg/s] (the rest-to-rest baseline caught
       74 of the first 100 episodes of the old range, the matching one 79 of the new); then a
-      matched capture's timeout counts from the end of the hand's relative approach, not the
-      plan's arrival (up to 4 s later, so its episodes are longer), and the range went to
-      [0, 120 deg/s] (81 of the first 100 captured).
+      matched capture's timeout counted from the end of the hand's relative approach (range
+      [0, 120 deg/s], 81 of the first 100 captured); then the target's body became solid to the
+      gripper (``collision``: it had passed through the body in nearly every capture from
+      8 deg/s), the matched baseline approaches from outside it and turns with the target, and
+      the range went to [0, 150 deg/s].
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}

@@ -17,6 +17,22 @@ from flexcapture_env.config import TargetConfig
 from flexcapture_env.model.equations import rotation
 
 
+def body_distance_m(size_m, pose, point):
+    """Signed distance [m] from ``point`` (x, y) to a target's body, the rectangle of ``size_m``
+    (width along the body's x axis, height along its y) about the centre of mass at ``pose`` =
+    (x, y, theta), turned with theta: > 0 outside, < 0 inside (minus the depth). The handle is
+    outside it, on its stem. Arrays broadcast (poses (..., 3), points (..., 2): a predicted path);
+    the compiled twin is ``sim._contact_kernel.body_distance`` (``tests/test_contact.py``).
+    """
+    pose = np.asarray(pose, dtype=float)
+    point = np.asarray(point, dtype=float)
+    c, s = np.cos(pose[..., 2]), np.sin(pose[..., 2])
+    dx, dy = point[..., 0] - pose[..., 0], point[..., 1] - pose[..., 1]
+    qx = np.abs(c * dx + s * dy) - 0.5 * size_m[0]
+    qy = np.abs(c * dy - s * dx) - 0.5 * size_m[1]
+    return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
+
+
 @dataclass
 class TargetBody:
     """A rigid target and its state; ``pose`` = (x, y, theta), ``velocity`` = (vx, vy, omega)."""
@@ -55,6 +71,10 @@ class TargetBody:
     def _handle_of(self, x: float, y: float, theta: float) -> np.ndarray:
         rx, ry = self._arm(theta)
         return np.array([x + rx, y + ry])
+
+    def body_distance_m(self, point) -> float:
+        """Signed distance [m] from ``point`` (x, y) to the target's body now (:func:`body_distance_m`)."""
+        return float(body_distance_m(self.config.size_m, self.pose, point))
 
     @property
     def moving(self) -> bool:

@@ -44,54 +44,74 @@ def cartesian_reference(t, duration_s, start_xy, displacement, p, v, a):
 @njit(cache=True)
 def matched_reference(t, match, p, v, a):
     """``handle_matching.HandleMatch.reference`` at t >= its start (``match``: ``HandleMatch.packed``)
-    into p, v, a (2,): the predicted handle plus the hand's relative Hermite, in the readable order."""
-    ts, tau = match[0], match[1]
-    th = match[10] + match[13] * t
-    c = math.cos(th)
-    s = math.sin(th)
-    rx = c * match[14] - s * match[15]
-    ry = s * match[14] + c * match[15]
-    hx = match[8] + t * match[11] + rx
-    hy = match[9] + t * match[12] + ry
-    hvx = match[11] - match[13] * ry
-    hvy = match[12] + match[13] * rx
-    hax = -match[13] * match[13] * rx
-    hay = -match[13] * match[13] * ry
-    u = (t - ts) / tau
-    if u >= 1.0:
-        p[0] = hx + match[6]
-        p[1] = hy + match[7]
-        v[0] = hvx + 0.0
-        v[1] = hvy + 0.0
-        a[0] = hax + 0.0
-        a[1] = hay + 0.0
-        return
-    u2 = u * u
-    u3 = u2 * u
-    h00 = 2.0 * u3 - 3.0 * u2 + 1.0
-    h10 = u3 - 2.0 * u2 + u
-    h01 = -2.0 * u3 + 3.0 * u2
-    d00 = (6.0 * u2 - 6.0 * u) / tau
-    d10 = 3.0 * u2 - 4.0 * u + 1.0
-    d01 = (-6.0 * u2 + 6.0 * u) / tau
-    a00 = (12.0 * u - 6.0) / (tau * tau)
-    a10 = (6.0 * u - 4.0) / tau
-    a01 = (-12.0 * u + 6.0) / (tau * tau)
-    for k in range(2):
-        r0 = match[2 + k]
-        v0 = match[4 + k]
-        rf = match[6 + k]
-        r = h00 * r0 + h10 * tau * v0 + h01 * rf
-        rd = d00 * r0 + d10 * v0 + d01 * rf
-        rdd = a00 * r0 + a10 * v0 + a01 * rf
-        if k == 0:
-            p[0] = hx + r
-            v[0] = hvx + rd
-            a[0] = hax + rdd
+    into p, v, a (2,): the predicted handle plus R(phi) rho, in the readable order."""
+    ts, tau, tb, vc = match[0], match[1], match[2], match[3]
+    # the predicted handle (TargetBody.handle_motion_at)
+    x = match[13] + t * match[16]
+    y = match[14] + t * match[17]
+    theta = match[15] + t * match[18]
+    omega = match[18]
+    c = math.cos(theta)
+    s = math.sin(theta)
+    rx = c * match[19] - s * match[20]
+    ry = s * match[19] + c * match[20]
+    hx, hy = x + rx, y + ry
+    hvx, hvy = match[16] - omega * ry, match[17] + omega * rx
+    hax, hay = -omega * omega * rx, -omega * omega * ry
+    # the body-frame offset (HandleMatch.offset)
+    t1 = ts + tau
+    rho = np.empty(2)
+    rhod = np.empty(2)
+    rhodd = np.empty(2)
+    if t < t1:
+        u = (t - ts) / tau
+        u2 = u * u
+        u3 = u2 * u
+        h00, h10, h01, h11 = 2.0 * u3 - 3.0 * u2 + 1.0, u3 - 2.0 * u2 + u, -2.0 * u3 + 3.0 * u2, u3 - u2
+        d00, d10, d01, d11 = (6.0 * u2 - 6.0 * u) / tau, 3.0 * u2 - 4.0 * u + 1.0, (-6.0 * u2 + 6.0 * u) / tau, \
+            3.0 * u2 - 2.0 * u
+        a00, a10, a01, a11 = (12.0 * u - 6.0) / (tau * tau), (6.0 * u - 4.0) / tau, \
+            (-12.0 * u + 6.0) / (tau * tau), (6.0 * u - 2.0) / tau
+        for k in range(2):
+            p0, v0, p1, v1 = match[4 + k], match[6 + k], match[8 + k], -vc * match[11 + k]
+            rho[k] = h00 * p0 + h10 * tau * v0 + h01 * p1 + h11 * tau * v1
+            rhod[k] = d00 * p0 + d10 * v0 + d01 * p1 + d11 * v1
+            rhodd[k] = a00 * p0 + a10 * v0 + a01 * p1 + a11 * v1
+    else:
+        crept = vc * (t - t1)
+        rate = vc
+        if crept >= match[10]:
+            crept = match[10]
+            rate = 0.0
+        for k in range(2):
+            rho[k] = match[8 + k] - crept * match[11 + k]
+            rhod[k] = -rate * match[11 + k]
+            rhodd[k] = 0.0
+    # the frame angle (HandleMatch.frame_angle)
+    theta0 = match[15]
+    if t < t1:
+        phi, w, wd = theta0 + omega * t, omega, 0.0
+    else:
+        sb = (t - t1) / tb if tb > 0.0 else 1.0
+        if sb >= 1.0:
+            phi, w, wd = theta0 + omega * t1 + 0.5 * omega * tb, 0.0, 0.0
         else:
-            p[1] = hy + r
-            v[1] = hvy + rd
-            a[1] = hay + rdd
+            S = 3.0 * sb * sb - 2.0 * sb * sb * sb
+            dS = 6.0 * sb - 6.0 * sb * sb
+            phi = theta0 + omega * t1 + omega * tb * (sb - sb * sb * sb + 0.5 * sb * sb * sb * sb)
+            w = omega * (1.0 - S)
+            wd = -omega * dS / tb
+    c = math.cos(phi)
+    s = math.sin(phi)
+    qx, qy = c * rho[0] - s * rho[1], s * rho[0] + c * rho[1]
+    dx, dy = c * rhod[0] - s * rhod[1], s * rhod[0] + c * rhod[1]
+    ax, ay = c * rhodd[0] - s * rhodd[1], s * rhodd[0] + c * rhodd[1]
+    p[0] = hx + qx
+    p[1] = hy + qy
+    v[0] = hvx - w * qy + dx
+    v[1] = hvy + w * qx + dy
+    a[0] = hax - wd * qy - w * w * qx - 2.0 * w * dy + ax
+    a[1] = hay + wd * qx - w * w * qy + 2.0 * w * dx + ay
 
 
 @njit(cache=True)

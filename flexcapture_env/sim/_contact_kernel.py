@@ -36,7 +36,8 @@ AVF, MIDPOINT = 0, 1
 # contact parameters (CON_*), target parameters (TGT_*), capture parameters (CAP_*): packed
 # float arrays, built by ``CaptureWorld``
 CON_K, CON_EXP, CON_CHI, CON_MU, CON_VREG, CON_RG, CON_RH = range(7)
-TGT_MASS, TGT_INERTIA, TGT_ANCHORED, TGT_OFFSET_X, TGT_OFFSET_Y = range(5)
+TGT_MASS, TGT_INERTIA, TGT_ANCHORED, TGT_OFFSET_X, TGT_OFFSET_Y, TGT_HALF_W, TGT_HALF_H = range(7)
+N_TGT = 7
 CAP_ENVELOPE, CAP_CLOSING, CAP_REL_SPEED, CAP_FORCE = range(4)
 # grasp timer (in, out): in-envelope-since [s] (NaN: not in the envelope), time and gap of the
 # last check (NaN: none)
@@ -88,6 +89,17 @@ def _hand(fpar, ipar, angle_row, q, qd, J, pose_v):
         for i in range(n):
             acc += J[r, i] * qd[i]
         pose_v[3 + r] = acc
+
+
+@njit(cache=True)
+def body_distance(tgt, t_pose, px, py):
+    """``TargetBody.body_distance_m``: signed distance [m] from (px, py) to the target's body
+    rectangle at ``t_pose`` (> 0 outside, < 0 inside)."""
+    c, s = math.cos(t_pose[2]), math.sin(t_pose[2])
+    dx, dy = px - t_pose[0], py - t_pose[1]
+    qx = abs(c * dx + s * dy) - tgt[TGT_HALF_W]
+    qy = abs(c * dy - s * dx) - tgt[TGT_HALF_H]
+    return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
 
 
 @njit(cache=True)

@@ -45,9 +45,9 @@ from flexcapture_env.sim.stepper import MAX_HALVINGS
  W_REL_ANGLE, W_CAPTURE_T, W_PEAK, W_IMPULSE, W_FAILURE, W_FAIL_VALUE, W_FAIL_T, W_GAP, W_FX, W_FY,
  W_STEP_FORCE) = range(24)
 N_WORLD = 24
-#: failure codes: 1 + the index in ``FAILURE_CODES`` ("force_limit", "escaped", "timeout", "not_stabilised",
-#: "diverged"); 0 none
-FAIL_NONE, FAIL_FORCE, FAIL_ESCAPED, FAIL_TIMEOUT, FAIL_NOT_STABILISED, FAIL_DIVERGED = range(6)
+#: failure codes: 1 + the index in ``FAILURE_CODES`` ("force_limit", "escaped", "collision", "timeout",
+#: "not_stabilised", "diverged"); 0 none
+FAIL_NONE, FAIL_FORCE, FAIL_ESCAPED, FAIL_COLLISION, FAIL_TIMEOUT, FAIL_NOT_STABILISED, FAIL_DIVERGED = range(7)
 #: W_FAIL_VALUE of a divergence: the cause
 DIVERGED_NEWTON, DIVERGED_CONTACT_STIFF = 1.0, 2.0
 
@@ -135,6 +135,17 @@ def _check_escape(ws, q, mount, reach_limit_m, tgt):
     distance = math.hypot(hx - (q[0] + (c * mount[0] - s * mount[1])), hy - (q[1] + (s * mount[0] + c * mount[1])))
     if distance > reach_limit_m:
         _fail(ws, FAIL_ESCAPED, distance, ws[W_T])
+
+
+@njit(cache=True)
+def _check_collision(ws, pose_v, con, tgt):
+    """``CaptureWorld._check_collision``: before the grasp, the gripper's disc overlapping the
+    target's body fails the capture (W_FAIL_VALUE: the overlap [m])."""
+    if ws[W_GRASPED] != 0.0 or ws[W_FAILURE] != FAIL_NONE:
+        return
+    overlap = con[ck.CON_RG] - ck.body_distance(tgt, ws[W_TX:W_TX + 3], pose_v[0], pose_v[1])
+    if overlap > 0.0:
+        _fail(ws, FAIL_COLLISION, overlap, ws[W_T])
 
 
 @njit(cache=True)
@@ -334,6 +345,9 @@ def world_period(fpar, ipar, D, free, angle_row, mount, reach_limit_m, q, qd, p,
             _check_escape(ws, q, mount, reach_limit_m, tgt)
             if ws[W_GRASPED] != 0.0 or ws[W_FAILURE] != FAIL_NONE:
                 continue
+        _check_collision(ws, pose_v, con, tgt)
+        if ws[W_FAILURE] != FAIL_NONE:
+            break
         if k == n_steps:
             break
         ws[W_GAP] = contact[0]

@@ -51,9 +51,16 @@ class ContactTooStiff(RuntimeError):
 
 
 #: failure codes of the world: the contact force exceeded ``capture.max_contact_force_N``; the
-#: target drifted beyond the arm's reach plus ``capture.escape_margin_m``
-FORCE_LIMIT, ESCAPED = "force_limit", "escaped"
-WORLD_FAILURE_CODES = (FORCE_LIMIT, ESCAPED)
+#: target drifted beyond the arm's reach plus ``capture.escape_margin_m``; before the grasp the
+#: gripper's disc overlapped the target's body (``_check_collision``)
+FORCE_LIMIT, ESCAPED, COLLISION = "force_limit", "escaped", "collision"
+WORLD_FAILURE_CODES = (FORCE_LIMIT, ESCAPED, COLLISION)
+
+
+def collision_message(overlap_m: float, t_s: float) -> str:
+    """The failure message of a ``COLLISION`` (the batched core's too)."""
+    return (f"the gripper struck the target's body {1e3 * overlap_m:.2f} mm deep at t = {t_s:.3f} s (the body is "
+            f"no contact surface: only its handle)")
 
 
 @dataclass
@@ -109,7 +116,8 @@ class CaptureWorld:
                                       contact.friction_coefficient, contact.friction_regularisation_m_s,
                                       contact.gripper_radius_m, target.config.handle_radius_m])
         self._target_par = np.array([target.config.mass_kg, target.config.inertia_kgm2, float(target.anchored),
-                                     *np.asarray(target.config.handle_offset_m, dtype=float)])
+                                     *np.asarray(target.config.handle_offset_m, dtype=float),
+                                     0.5 * target.config.size_m[0], 0.5 * target.config.size_m[1]])
         self._capture_par = np.array([capture.envelope_m, capture.closing_time_s, capture.max_relative_speed_m_s,
                                       capture.max_contact_force_N])
 
@@ -189,6 +197,9 @@ class CaptureWorld:
                 self._check_escape()
                 if self.grasped or self.done:
                     continue
+            self._check_collision(pose)
+            if self.done:
+                return
             if k == n_steps:
                 return
             self.last_contact = cs  # the contact at the start of the step taken now
@@ -391,6 +402,18 @@ class CaptureWorld:
         pose = self.hand_state()[0]
         com = pose[:2] + rotation(pose[2]) @ self.grasp_offset
         return np.array([com[0], com[1], pose[2] + self.grasp_relative_angle])
+
+    def _check_collision(self, hand_pose: np.ndarray) -> None:
+        """Before the grasp, the gripper's disc overlapping the target's body (outside the handle
+        the target is no contact surface: no force is modelled there) fails the capture. Checked
+        at the start of every control period and after every physics step near the handle: the
+        body's corner moves at most (|v| + |omega| r_corner) x the period between checks (7.4 mm
+        at 120 deg/s over 10 ms), which bounds the depth a check can first see."""
+        if self.grasped or self.done:
+            return
+        overlap = self.contact_cfg.gripper_radius_m - self.target.body_distance_m(hand_pose)
+        if overlap > 0.0:
+            self.record.fail(COLLISION, collision_message(overlap, self.t))
 
     def _check_escape(self) -> None:
         if self.grasped or self.done:
