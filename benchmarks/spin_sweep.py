@@ -19,7 +19,7 @@ Episodes the baseline gives up on before they start (``CaptureMission``: no inte
 reach) count as failures ``gave_up`` in the sweep; the env itself redraws such a target, so the
 task's episodes are all planned ones.
 
-Run: ``python benchmarks/spin_sweep.py --task-episodes 100`` (0 .. 120 deg/s, 40 seeds each, ~9 min
+Run: ``python benchmarks/spin_sweep.py --task-episodes 100`` (0 .. 100 deg/s, 40 seeds each, ~6 min
 here); ``--env FlexCapture-v0 --spins-deg-s 0 0.5 1 2 --episodes 20 --velocity 0.001,0``.
 """
 from __future__ import annotations
@@ -43,7 +43,7 @@ from flexcapture_env.registration import register_envs  # noqa: E402
 DEFAULT_ENV = "FlexCaptureTumbling-v0"
 #: the static task the tip deflection is compared with
 STATIC_ENV = "FlexCapture-v0"
-DEFAULT_SPINS_DEG_S = (0.0, 5.0, 10.0, 20.0, 40.0, 60.0, 80.0, 90.0, 100.0, 110.0, 120.0, 130.0, 140.0, 150.0)
+DEFAULT_SPINS_DEG_S = (0.0, 5.0, 10.0, 15.0, 20.0, 30.0, 40.0, 50.0, 60.0, 70.0, 80.0, 90.0, 100.0)
 #: an episode the baseline refuses to start (no intercept within reach)
 GAVE_UP = "gave_up"
 #: the task summary's bands: the lowest and the top tenth of the spin range

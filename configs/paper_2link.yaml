@@ -102,6 +102,12 @@ target:
   handle_radius_m: 0.01
   angle_rad: 0.0
 
+# The paper gives the target's mass and inertia, not its shape: the box above is drawn, not solid.
+# At the start of some randomised episodes (handle box +-5 cm) the 2-link arm's last link already
+# lies inside its outline, so only the handle is a contact surface here.
+capture:
+  solid_target_body: false
+
 # Baseline mission: the 2-joint arm is not redundant, so the planner follows the hand line through
 # the generalized Jacobian and the base turns (the paper's Fig. 2).
 mission:

@@ -712,6 +712,9 @@ class CaptureConfig(Section):
                                           "positive", default=0.01)
     max_contact_force_N: float = param("a contact force above this fails the capture", "N", "positive",
                                        default=200.0)
+    solid_target_body: bool = param("before the grasp the gripper touching the target's body (``target.size_m``), "
+                                    "or the last link crossing it, fails the capture (``collision``); false: only "
+                                    "the handle is there", default=True)
     escape_margin_m: float = param("the target has escaped when its handle is this far beyond the arm's "
                                    "reach from joint 1", "m", "positive", default=0.2)
 
@@ -737,10 +740,13 @@ class MissionConfig(Section):
     match_duration_s: float = param("a handle faster than the grasp closes at: the hand's co-rotating approach from "
                                     "the standoff to the handle lasts this long (``planning.handle_matching``; "
                                     "0 = never match)", "s", "nonnegative", default=2.0)
+    match_max_turn_rad: float = param("... and at most as long as the target takes to turn this far (the arm "
+                                      "cannot follow the hand round the target)", "rad", "positive", default=1.0)
     match_standoff_m: float = param("... the approach plan ends at rest this far out from the handle along its "
                                     "stem, outside the body's swept disc", "m", "positive", default=0.1)
     match_gap_m: float = param("... the co-rotating approach ends with the gripper this far from the handle "
-                               "(inside the capture envelope)", "m", "nonnegative", default=0.003)
+                               "(inside the capture envelope, and within the 1 mm margin where the world "
+                               "checks the grasp every physics step)", "m", "nonnegative", default=0.001)
     match_blend_s: float = param("... then the hand stops turning with the target over this long, moving on "
                                  "with the handle's centre", "s", "nonnegative", default=0.2)
     match_creep_m_s: float = param("... and closes on the handle at this speed relative to it (below the "

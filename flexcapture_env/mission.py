@@ -39,8 +39,9 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    must keep clear of the target's body (no contact surface: touching it fails the capture), so
    such a mission is matched (``planning.handle_matching``): the approach ends at rest on a
    standoff ``match_standoff_m`` out from the handle along its stem at T, the earliest arrival
-   whose planned hand path keeps ``match_clearance_m`` from the predicted body
-   (``_matched_arrivals``; the later arrivals over the same wait as the intercept); from T the
+   whose planned hand path keeps the gripper ``match_clearance_m`` from the predicted body and
+   the last link out of it (``_matched_arrivals``, ``_plan_clear``; over one turn of the target,
+   within the intercept's wait; none: the baseline gives up, ``ValueError``); from T the
    impedance law follows a reference that turns with the target down the stem to the handle,
    stops turning and creeps onto it at ``match_creep_m_s``. Its planned arrival (``arrival_s``)
    is the end of that blend, ``match_duration_s + match_blend_s`` after T.
@@ -48,8 +49,8 @@ Phases (paper section II.E) and what drives the joints in each, one decision per
    model that includes the grasped target, for ``stabilise_duration_s``; then ``DONE`` if every
    joint has come to rest (``stabilised_joint_rate_rad_s``), else ``FAILED``.
 
-``FAILED`` ends the mission on a world failure (force limit, escaped target, the gripper against
-the target's body) or when no grasp
+``FAILED`` ends the mission on a world failure (force limit, escaped target, the gripper or the
+last link against the target's body) or when no grasp
 closes within ``capture_timeout_s`` of the planned arrival (``arrival_s``); ``failure`` says why for people,
 ``failure_code`` (``MISSION_FAILURE_CODES``) for programs. The controllers use the estimated
 model (the config's model error); the world is the true plant.
@@ -59,6 +60,7 @@ Use: ``m = CaptureMission(config)``; ``while not m.finished: m.apply(m.baseline_
 """
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from enum import IntEnum
@@ -70,7 +72,7 @@ from flexcapture_env.config import Config
 from flexcapture_env.control import CaptureController, ComputedTorqueController, StabilizationController
 from flexcapture_env.control.model_error import estimated_model
 from flexcapture_env.model.robot import FlexibleSpaceRobot
-from flexcapture_env.model.target import TargetBody, body_distance_m
+from flexcapture_env.model.target import TargetBody, body_distance_m, segment_crosses_body
 from flexcapture_env.planning import plan_capture_trajectory
 from flexcapture_env.planning.handle_matching import HandleMatch, needs_match, standoff_point
 from flexcapture_env.planning.trig_spline import CartesianTrigSpline
@@ -102,6 +104,16 @@ INTERCEPT_MAX_WAIT_S = 40.0
 #: where the check matters, a few mm relative to the body), and this long past the match's end [s]
 CLEARANCE_STEP_S = 0.02
 CLEARANCE_AFTER_S = 0.5
+#: the planned last link keeps this far from the predicted body [m]: the flown arm leaves the
+#: planned one by up to ~1 cm over a long approach (the controllers' model error, the predicted
+#: base motion)
+LINK_CLEARANCE_M = 0.02
+#: the plan's own hand path and arm are checked this often [s] (one forward kinematics each; the
+#: hand moves at the approach speed, 5 mm in it)
+PLAN_CLEARANCE_STEP_S = 0.1
+#: the last link's check runs to the grasp the match plans: its end plus the jaws' closing time plus
+#: this [s] (after the grasp the target is held; the gripper's check runs ``CLEARANCE_AFTER_S`` on)
+LINK_CLEARANCE_AFTER_S = 0.1
 #: the approach to the standoff keeps half the standoff from the handle but in its last this long [s]
 MATCH_APPROACH_KEEP_OUT_S = 0.5
 
@@ -263,9 +275,10 @@ class CaptureMission:
 
     def _matched_arrivals(self, hand0: np.ndarray) -> Iterator[float]:
         """Arrival times T at the standoff of a matched mission, earliest first: every
-        ``INTERCEPT_SCAN_STEP_S`` from ``MIN_APPROACH_S`` to the intercept horizon plus
-        ``INTERCEPT_MAX_WAIT_S``, those the approach reaches by T whose hand reference keeps clear
-        of the predicted target (``_clear``)."""
+        ``INTERCEPT_SCAN_STEP_S`` from ``MIN_APPROACH_S`` over one turn of the target from the first
+        the approach reaches in time (the geometry repeats, but for the drift), at most to the
+        intercept horizon plus ``INTERCEPT_MAX_WAIT_S``, those the approach reaches by T whose hand
+        reference keeps clear of the predicted target (``_clear``)."""
         s = self.settings
         v = s.approach_speed_m_s
         drift = float(np.hypot(*self.aimed.velocity[:2]))
@@ -274,11 +287,16 @@ class CaptureMission:
                              f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
         distance = float(np.hypot(*(self.aimed.handle_point() - hand0))) + s.match_standoff_m
         last = intercept_horizon_s(self.config, distance, drift) + INTERCEPT_MAX_WAIT_S
+        turn = 2.0 * np.pi / abs(float(self.aimed.velocity[2]))
         for k in range(int(np.ceil((last - MIN_APPROACH_S) / INTERCEPT_SCAN_STEP_S)) + 1):
             T = MIN_APPROACH_S + k * INTERCEPT_SCAN_STEP_S
             standoff = standoff_point(self.aimed, T, s.match_standoff_m)
-            if float(np.hypot(*(standoff - hand0))) / v <= T and self._clear(hand0, standoff, T):
-                yield T
+            if float(np.hypot(*(standoff - hand0))) / v <= T:
+                last = min(last, T + turn)  # one turn of the target from the first reachable arrival
+                if self._clear(hand0, standoff, T):
+                    yield T
+            if T >= last:
+                return
 
     def _clear(self, hand0: np.ndarray, standoff: np.ndarray, T: float) -> bool:
         """Whether the hand reference of a matched arrival at T keeps clear of the predicted target
@@ -311,18 +329,49 @@ class CaptureMission:
                     < keep + aimed.config.handle_radius_m + 0.5 * s.match_standoff_m)
 
     def _planned_hand_path(self, plan, q0: np.ndarray, t: np.ndarray) -> np.ndarray:
-        """The hand positions (K, 2) [m] the plan's joint reference gives at times t (rigid links,
-        the base pose interpolated between the plan's predicted knot poses): between its knots the
-        joint spline's hand leaves the planned line, by up to ~9 cm near a stretched arm."""
+        """The hand poses (K, 3) (x [m], y [m], angle [rad]) the plan's joint reference gives at times
+        t (rigid links, the base pose interpolated between the plan's predicted knot poses):
+        between its knots the joint spline's hand leaves the planned line, by up to ~9 cm near a
+        stretched arm."""
         q = np.array(q0, dtype=float)
         q[self.model.flex_slice] = 0.0
         base = np.column_stack([np.interp(t, plan.knot_times, plan.knot_base_poses[:, k]) for k in range(3)])
-        points = np.empty((t.size, 2))
+        poses = np.empty((t.size, 3))
         for k, tk in enumerate(t):
             q[:3] = base[k]
             q[list(plan.joint_indices)] = plan.joint_reference(tk)[0]
-            points[k] = self.model.end_effector(q)[:2]
-        return points
+            poses[k] = self.model.end_effector(q)
+        return poses
+
+    def _links_clear(self, t: np.ndarray, hands: np.ndarray, roots: np.ndarray) -> bool:
+        """Whether the last link's chords from ``hands`` (K, 2) to ``roots`` (K, 2) [m] at times t
+        stay ``LINK_CLEARANCE_M`` out of the predicted target's body (``target.segment_crosses_body``
+        on the body grown by it)."""
+        aimed = self.aimed
+        size = tuple(a + 2.0 * LINK_CLEARANCE_M for a in aimed.config.size_m)
+        poses = aimed.pose + t[:, None] * aimed.velocity
+        return not any(segment_crosses_body(size, pose, a, b) for pose, a, b in zip(poses, hands, roots))
+
+    def _plan_clear(self, plan, q0: np.ndarray, match: HandleMatch) -> bool:
+        """Whether a matched plan keeps the arm clear of the predicted target: its own hand path and
+        last link (``_approach_clear``, ``_links_clear``) up to T, and the last link through the
+        match, predicted as the chord from the reference hand towards the elbow where the plan leaves
+        it (the impedance moves the hand; the shoulder joints move the elbow little in ~2 s)."""
+        T = plan.duration_s
+        length = float(self.model.params.length_m[-1])
+        t = np.arange(0.0, T, PLAN_CLEARANCE_STEP_S)
+        poses = self._planned_hand_path(plan, q0, t)
+        roots = poses[:, :2] - length * np.column_stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+        if not self._approach_clear(t, poses[:, :2], T) or not self._links_clear(t, poses[:, :2], roots):
+            return False
+        end = self._planned_hand_path(plan, q0, np.array([T]))[0]
+        elbow = end[:2] - length * np.array([math.cos(end[2]), math.sin(end[2])])
+        reference = match.reference(plan)
+        t = np.arange(T, match.end_s + self.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S, CLEARANCE_STEP_S)
+        hands = np.array([reference(tk)[0] for tk in t])
+        towards = elbow - hands
+        roots = hands + length * towards / np.hypot(*towards.T)[:, None]
+        return self._links_clear(t, hands, roots)
 
     def _plan_and_build(self, q0: np.ndarray) -> None:
         hand0 = self.plant.end_effector(q0)[:2]
@@ -333,18 +382,23 @@ class CaptureMission:
             self.plan = plan_capture_trajectory(self.model, q0, self.capture_point, duration, mode=s.plan_mode)
         elif self._matched():  # the standoff outside the body, then the co-rotating approach
             first: ValueError | None = None
+            skip_to = 0.0
             for T in self._matched_arrivals(hand0):
+                if T < skip_to:
+                    continue
+                # a refused arrival (reach, or the planned arm meets the target) is refused for its
+                # neighbours too: the next tried is INTERCEPT_RETRY_ANGLE_RAD of the target's turn later
+                skip_to = T + INTERCEPT_RETRY_ANGLE_RAD / abs(float(self.aimed.velocity[2]))
                 standoff = standoff_point(self.aimed, T, s.match_standoff_m)
                 try:
                     self.plan = plan_capture_trajectory(self.model, q0, standoff, T, mode=s.plan_mode)
                 except ValueError as err:  # out of reach: try a later arrival
                     first = first or err
                     continue
-                t = np.arange(0.0, T, CLEARANCE_STEP_S)
-                if not self._approach_clear(t, self._planned_hand_path(self.plan, q0, t), T):
-                    continue  # the joint spline's hand leaves the line towards the target
-                self.capture_point = standoff
-                self.match = HandleMatch.for_arrival(self.aimed, T, s, self.config.contact.gripper_radius_m)
+                match = HandleMatch.for_arrival(self.aimed, T, s, self.config.contact.gripper_radius_m)
+                if not self._plan_clear(self.plan, q0, match):
+                    continue  # the plan's own hand path or the arm would meet the target
+                self.capture_point, self.match = standoff, match
                 break
             else:
                 raise ValueError(f"no intercept that keeps clear of the target's body within reach; the baseline "

@@ -33,32 +33,31 @@ interpreter (the ``module:`` prefix imports the package first).
   effort differ by up to 18 % and 98 %).
 * ``FlexCaptureTumbling-v0``: the non-cooperative task (issue 13): ``FlexCapture-v0``'s config,
   physics and scales (the same ``config_defaults``), the target's spin magnitude uniform in
-  [0, 120 deg/s] (``TUMBLING_SPIN_RATE_RANGE_RAD_S``, random sign), its drift uniform within
+  [0, 100 deg/s] (``TUMBLING_SPIN_RATE_RANGE_RAD_S``, random sign), its drift uniform within
   +-2 mm/s per axis (``TUMBLING_VELOCITY_RANGE_M_S``), ``observe_target_motion=True``, and the
   baseline plans on its phase-1 estimate of the target's motion, from pose samples with errors of
   2 mm and 0.5 deg std (``TUMBLING_TRACKING_NOISE``; assumed, the class of a close-range stereo
-  camera; ``planning.target_estimation``: spin rate then known to 0.017 deg/s). What the grasp
-  meets is the handle's speed, omega x 0.3 m here: 0.63 m/s at 120 deg/s, the speed of a grasp
-  point 7 m from the centre of a target at 5 deg/s (Envisat, ESA's e.Deorbit study), 0.1 m/s
-  at 20 deg/s. The range was chosen on the baseline's curve (``python benchmarks/spin_sweep.py
-  --task-episodes 100``, 40 seeds per rate, with this tracker), by the rule of the earlier
-  ranges: it ends where the baseline's success reaches ~0. The baseline matches the hand to a
-  handle faster than the grasp's 0.01 m/s (``planning.handle_matching``) and its capture
-  timeout counts from the end of that relative approach. It captures 100 % from 0 to 40 deg/s,
-  90 % at 50, 52.5 % at 60, 92.5 % at 70, 80 % at 80, 40 % at 90, 60 % at 100, 17.5 % at 110 and
-  2.5 % at 120 deg/s. Above 40 deg/s the hand meets the handle at 0.04-0.08 m/s relative (the
-  relative approach's last centimetres, faster the farther round its circle the handle started),
-  4-8x what the grasp closes at, and whether the impedance brings a bouncing handle under
-  0.01 m/s before the timeout is a matter of the contact's details (hence the curve's dip at
-  60 deg/s); from 90 deg/s some grasps also leave the joints turning (``not_stabilised``).
-  Over [0, 120 deg/s] it so succeeds often but not always (81 of the id's first 100 episodes),
-  which leaves a learner room. Earlier ranges, by the same rule: [0, 20 deg/s] for the
-  rest-to-rest approach (62.5 % at 15 and 10 % at 20 deg/s, the handle striking a hand at
-  rest), [0, 60 deg/s] for the matched approach with the timeout counted from the plan's
-  arrival (70 % at 44 deg/s, none from 54: the timeout cut the relative approach short). The
-  drift is kept small, so the spin sets the difficulty: the intercept follows any drift below
-  the approach speed (0.05 m/s). Its TimeLimit covers the latest intercept and its match
-  (``capture_env.time_limit_bound_s``).
+  camera; ``planning.target_estimation``: spin rate then known to 0.017 deg/s). The target's
+  body is solid to the gripper and the last link (``capture.solid_target_body``: touching it
+  before the grasp is a ``collision``). What the grasp meets is the handle's speed, omega x
+  0.3 m here: 0.52 m/s at 100 deg/s, the speed of a grasp point 6 m from the centre of a target
+  at 5 deg/s (Envisat, ESA's e.Deorbit study), 0.1 m/s at 20 deg/s. The range was chosen on the
+  baseline's curve (``python benchmarks/spin_sweep.py --task-episodes 100``, 40 seeds per rate,
+  with this tracker), by the rule of the earlier ranges: it ends where the baseline's success
+  reaches ~0. The baseline meets a handle faster than the grasp's 0.01 m/s from outside the body
+  (``planning.handle_matching``). It captures 100 % at 0, 10, 15 and 20 deg/s (55 % at 5: the
+  targets turning away from the arm give up, their stem coming round only after ~55 s), 80 % at
+  30, 65 % at 40, 47.5 % at 50, 37.5 % at 60 and 70, 20 % at 80, 2.5 % at 90 and none at
+  100 deg/s: the faster the spin, the fewer arrivals keep the last link out of the body, so more
+  targets give up and more of the rest collide. The env draws another target where the baseline
+  gives up, so the id's episodes hold fewer fast spins than a uniform draw. Over [0, 100 deg/s] it
+  so succeeds often but not always (71 of the id's first 100 episodes), which leaves a learner
+  room. Earlier ranges, by the same rule and before the body was solid: [0, 20 deg/s] for the
+  rest-to-rest approach (62.5 % at 15 and 10 % at 20 deg/s, the handle striking a hand at rest),
+  then [0, 60 deg/s] and [0, 120 deg/s] for a hand that followed the handle at a fixed offset
+  (which the body swept through). The drift is kept small, so the spin sets the difficulty: the
+  intercept follows any drift below the approach speed (0.05 m/s). Its TimeLimit covers the
+  latest intercept and its match (``capture_env.time_limit_bound_s``).
 
 The settings above belong to the id's own config (the ``config_defaults`` kwarg): with
 ``config="paper_2link"`` (or any other config) ``FlexCapture-v0`` takes that config's step, control
@@ -85,7 +84,7 @@ ENV_CONFIGS = {"FlexCapture-v0": "three_link", "FlexCapturePaper-v0": "paper_2li
                "FlexCaptureTumbling-v0": "three_link"}
 #: FlexCaptureTumbling-v0's target motion (module docstring): spin magnitude [rad/s] (random sign),
 #: drift half-width per axis [m/s]
-TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(150.0))
+TUMBLING_SPIN_RATE_RANGE_RAD_S = (0.0, math.radians(100.0))
 TUMBLING_VELOCITY_RANGE_M_S = 0.002
 #: its baseline's phase-1 target tracker: position std [m], angle std [rad] (module docstring)
 TUMBLING_TRACKING_NOISE = (0.002, math.radians(0.5))

@@ -368,3 +368,29 @@ def test_the_body_moving_into_the_gripper_fails_the_capture_when_geometry_says()
     assert world.t == pytest.approx(t_check, abs=1e-12)
     overlap = float(world.record.failure.split(" mm deep")[0].split()[-1]) * 1e-3
     assert overlap == pytest.approx(v * t_check - d0, abs=5e-6)  # the message gives it to 0.01 mm
+
+
+def test_segment_crosses_body_is_the_slab_test_and_the_kernel_s_twin():
+    """``segment_crosses_body``: a segment through the body, one that ends short of it, one beside
+    it parallel to a face, one that passes a corner, one inside it, and the turned body; the
+    compiled twin agrees on 500 random segments and poses."""
+    from flexcapture_env.model.target import segment_crosses_body
+    from flexcapture_env.sim import _contact_kernel as ck
+
+    size, pose = (0.5, 0.3), (1.0, 0.0, 0.0)
+    assert segment_crosses_body(size, pose, (0.0, 0.0), (2.0, 0.0))  # through
+    assert not segment_crosses_body(size, pose, (0.0, 0.0), (0.74, 0.0))  # ends short of the face at x = 0.75
+    assert not segment_crosses_body(size, pose, (0.0, 0.16), (2.0, 0.16))  # beside, parallel (half height 0.15)
+    assert not segment_crosses_body(size, pose, (0.7, 0.25), (0.8, 0.17))  # passes above the corner (0.75, 0.15)
+    assert segment_crosses_body(size, pose, (0.9, 0.0), (1.1, 0.1))  # inside
+    assert segment_crosses_body(size, (1.0, 0.0, np.pi / 2), (1.0, 0.2), (1.0, 0.3))  # turned: half height 0.25 on y
+    rng = np.random.default_rng(5)
+    tgt = np.array([20.0, 1.0, 0.0, 0.0, -0.3, 0.5 * size[0], 0.5 * size[1]])
+    hits = 0
+    for _ in range(500):
+        p = rng.uniform([-1, -1, -7], [1, 1, 7])
+        a, b = rng.uniform(-1.2, 1.2, 2), rng.uniform(-1.2, 1.2, 2)
+        want = segment_crosses_body(size, p, a, b)
+        hits += want
+        assert ck.segment_crosses_body(tgt, p, a[0], a[1], b[0], b[1]) == want
+    assert 50 < hits < 450  # both outcomes covered

@@ -788,12 +788,12 @@ def test_tumbling_id_at_rest_reproduces_flexcapture_v0():
 
 
 def test_tumbling_id_draws_a_drifting_spinning_target_and_observes_it():
-    """The registered ranges: spin magnitude in [0, 150 deg/s] of either sign, drift within
+    """The registered ranges: spin magnitude in [0, 100 deg/s] of either sign, drift within
     +-2 mm/s per axis; the observation carries the target's motion (docstring)."""
     from flexcapture_env.registration import TUMBLING_SPIN_RATE_RANGE_RAD_S, TUMBLING_VELOCITY_RANGE_M_S
 
     env = make("FlexCaptureTumbling-v0")
-    assert TUMBLING_SPIN_RATE_RANGE_RAD_S == pytest.approx((0.0, np.deg2rad(150.0)), rel=1e-15)
+    assert TUMBLING_SPIN_RATE_RANGE_RAD_S == pytest.approx((0.0, np.deg2rad(100.0)), rel=1e-15)
     assert set(env.unwrapped.layout.slices) >= {"target_attitude", "handle_velocity", "target_spin_rate"}
     spins = []
     for seed in range(10):

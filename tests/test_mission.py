@@ -284,13 +284,18 @@ def test_the_hand_matches_a_fast_handle_from_outside_and_the_grasp_closes():
     assert np.max(deviation[before]) < 1e-3
 
 
-def test_a_matched_capture_timeout_counts_from_the_end_of_the_blend():
-    """A matched mission's planned arrival is the end of its blend, ``match_duration_s +
-    match_blend_s`` after the plan's end T; the capture timeout and the time limit count from it."""
+@pytest.mark.parametrize("spin_deg_s", [20.0, -40.0])  # at +40 deg/s no arrival keeps the arm clear here
+def test_a_matched_capture_timeout_counts_from_the_end_of_the_blend(spin_deg_s):
+    """A matched mission's planned arrival is the end of its blend: the co-rotating approach
+    (``match_duration_s``, or shorter, the time the target takes to turn ``match_max_turn_rad``)
+    and ``match_blend_s`` after the plan's end T; the capture timeout and the time limit count
+    from it."""
     cfg = load_config("three_link", overrides=FAST_STEP)
-    mission = CaptureMission(cfg, target=_moving_target(cfg, 0.0, 0.0, np.deg2rad(48.0)))
+    omega = np.deg2rad(spin_deg_s)
+    mission = CaptureMission(cfg, target=_moving_target(cfg, 0.0, 0.0, omega))
     T, match, s = mission.plan.duration_s, mission.match, cfg.mission
-    assert match.end_s == pytest.approx(T + s.match_duration_s + s.match_blend_s, rel=1e-12)
+    assert match.duration_s == min(s.match_duration_s, s.match_max_turn_rad / abs(omega))
+    assert match.end_s == pytest.approx(T + match.duration_s + s.match_blend_s, rel=1e-12)
     assert mission.arrival_s == match.end_s
     assert mission.time_limit_s == pytest.approx(match.end_s + s.capture_timeout_s + s.stabilise_duration_s,
                                                  rel=1e-12)

@@ -110,9 +110,10 @@ class BatchedCapture:
         self.gains = g
         self.con = np.array([cfg.contact.stiffness_N_m_exp, cfg.contact.exponent, cfg.contact.damping_s_m,
                              cfg.contact.friction_coefficient, cfg.contact.friction_regularisation_m_s,
-                             cfg.contact.gripper_radius_m, cfg.target.handle_radius_m])
+                             cfg.contact.gripper_radius_m, cfg.target.handle_radius_m,
+                             float(plant.params.length_m[-1])])
         self.cap = np.array([cfg.capture.envelope_m, cfg.capture.closing_time_s, cfg.capture.max_relative_speed_m_s,
-                             cfg.capture.max_contact_force_N])
+                             cfg.capture.max_contact_force_N, float(cfg.capture.solid_target_body)])
         self.model_fpar0 = np.ascontiguousarray(model.fpar, dtype=float)
         # per-robot state
         self.plant_fpar = np.zeros((n, n_fpar))

@@ -534,7 +534,7 @@ class FlexCaptureEnv(gym.Env):
 
     ``FlexCaptureTumbling-v0`` (the non-cooperative task, ``flexcapture_env.registration``):
     ``FlexCapture-v0``'s robot, physics and scales, the target's spin magnitude drawn uniformly in
-    [0, 150 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
+    [0, 100 deg/s] (random sign) and its drift within +-2 mm/s per axis, the target's motion
     observed (``observe_target_motion=True``). The baseline estimates the target's motion from
     noisy tracking (``target_tracking_noise``) and, for a handle faster than the grasp closes at,
     arrives at rest on a standoff outside the target's body, turns with the target down the
@@ -620,7 +620,8 @@ class FlexCaptureEnv(gym.Env):
     + capture timeout + stabilisation).
     ``info["failure"]``: ``force_limit`` (contact force over ``capture.max_contact_force_N``),
     ``escaped`` (target beyond the reach), ``collision`` (before the grasp the gripper touched the
-    target's body, which is no contact surface: only its handle is), ``timeout`` (no grasp within
+    target's body or the last link crossed it: the body is no contact surface, only its handle
+    is), ``timeout`` (no grasp within
     the capture timeout),
     ``not_stabilised`` (joints still moving after phase 5), ``diverged`` (the simulator or a
     controller broke down: ``SimulationDiverged``, ``ContactTooStiff``, a singular hand Jacobian),
@@ -696,9 +697,10 @@ class FlexCaptureEnv(gym.Env):
       74 of the first 100 episodes of the old range, the matching one 79 of the new); then a
       matched capture's timeout counted from the end of the hand's relative approach (range
       [0, 120 deg/s], 81 of the first 100 captured); then the target's body became solid to the
-      gripper (``collision``: it had passed through the body in nearly every capture from
-      8 deg/s), the matched baseline approaches from outside it and turns with the target, and
-      the range went to [0, 150 deg/s].
+      gripper and the last link (``collision``: the gripper had passed through the body's outline
+      in nearly every capture from 8 deg/s, the last link in most from 40 deg/s), the matched
+      baseline approaches from outside it and turns with the target, and the range went to
+      [0, 100 deg/s].
     """
 
     metadata = {"render_modes": list(RENDER_MODES), "render_fps": 25}

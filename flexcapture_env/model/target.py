@@ -33,6 +33,32 @@ def body_distance_m(size_m, pose, point):
     return np.hypot(np.maximum(qx, 0.0), np.maximum(qy, 0.0)) + np.minimum(np.maximum(qx, qy), 0.0)
 
 
+def segment_crosses_body(size_m, pose, a, b) -> bool:
+    """Whether the straight segment from ``a`` to ``b`` (x, y each) [m] enters a target's body, the
+    rectangle of :func:`body_distance_m` at ``pose`` (slab test in the body frame; scalar math, the
+    order of the compiled twin ``sim._contact_kernel.segment_crosses_body``)."""
+    x, y, theta = (float(v) for v in pose)
+    c, s = math.cos(theta), math.sin(theta)
+    ax, ay = float(a[0]) - x, float(a[1]) - y
+    bx, by = float(b[0]) - x, float(b[1]) - y
+    p = (c * ax + s * ay, c * ay - s * ax)
+    d = (c * bx + s * by - p[0], c * by - s * bx - p[1])
+    lo, hi = 0.0, 1.0
+    for k in range(2):
+        h = 0.5 * size_m[k]
+        if d[k] == 0.0:
+            if abs(p[k]) > h:
+                return False
+            continue
+        t_a, t_b = (-h - p[k]) / d[k], (h - p[k]) / d[k]
+        if t_a > t_b:
+            t_a, t_b = t_b, t_a
+        lo, hi = max(lo, t_a), min(hi, t_b)
+        if lo > hi:
+            return False
+    return True
+
+
 @dataclass
 class TargetBody:
     """A rigid target and its state; ``pose`` = (x, y, theta), ``velocity`` = (vx, vy, omega)."""

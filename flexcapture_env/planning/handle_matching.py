@@ -2,37 +2,44 @@
 
 Why. The grasp closes only while the hand moves within ``capture.max_relative_speed_m_s``
 (0.01 m/s) of the handle, and a handle 0.3 m from the centre of a target spinning at 20 deg/s
-moves at 0.105 m/s: a hand that waits at rest is struck by it. The hand must also keep clear of
-the target's body, which is no contact surface (``sim.capture``: the gripper touching it fails the
-capture): a corner of the 0.5 m square sweeps a disc of radius 0.354 m, larger than the handle's
-0.3 m circle, so a hand that waits where the handle will pass, or follows the handle at a fixed
-offset, is swept by the body as the target turns under it (measured before this law: the gripper
-inside the body's outline in nearly every capture from 8 deg/s).
+moves at 0.105 m/s: a hand that waits at rest is struck by it. The hand and the arm must also keep clear
+of the target's body, which is no contact surface (``sim.capture``: the gripper touching it, or
+the last link crossing it, fails the capture): a corner of the 0.5 m square sweeps a disc of
+radius 0.354 m, larger than the handle's 0.3 m circle, so a hand that waits where the handle will
+pass, or follows the handle at a fixed offset, is swept by the body as the target turns under it
+(measured before this law: the gripper inside the body's outline in nearly every capture from
+8 deg/s), and a hand that follows the handle round the far side of the target drags the last
+link through it.
 
 The law (a matched mission, :func:`needs_match`). The approach plan ends at rest at T on the
 *standoff* S = h(T) + d_s n(T): ``mission.match_standoff_m`` (d_s) out from the handle along its
 stem's outward direction n = R(theta) o / |o| (o the handle offset), outside the body's swept disc;
-the mission takes the earliest T whose straight approach and whole reference keep the gripper
-``match_clearance_m`` clear of the predicted body (``CaptureMission._intercepts``). From T the
-capture impedance (phase 4, eq. 17) follows
+the mission takes the earliest T whose approach (the plan's own hand path and last link) and
+reference keep the gripper ``match_clearance_m`` clear of the predicted body and the last link
+out of it (``CaptureMission._matched_arrivals``, ``_plan_clear``). From T the capture impedance
+(phase 4, eq. 17) follows
 
     x_d(t) = h(t) + R(phi(t)) rho(t),
 
 h the handle of the coasting target as phase 1 estimated it (``TargetBody.handle_motion_at``),
 rho the hand's offset from the handle in the target's body frame and phi the frame's angle:
 
-* co-rotating approach, t in [T, t1 = T + tau] (tau = ``match_duration_s``): phi = theta(t), the
+* co-rotating approach, t in [T, t1 = T + tau] (tau = ``match_duration_s``, or the time the
+  target takes to turn ``match_max_turn_rad`` if that is shorter: the arm cannot follow the hand
+  far round the target): phi = theta(t), the
   target's own angle, and rho a cubic Hermite from rho0 = d_s n_b (the standoff; n_b = o / |o|)
   with the body-frame velocity of a hand at rest, rho0' = -R(theta_T)^T v - omega E (o + rho0), to
-  rho_c = (r_g + r_h + g) n_b (``match_gap_m`` g: inside the capture envelope) arriving at
+  rho_c = (r_g + r_h + g) n_b (``match_gap_m`` g = 1 mm: inside the capture envelope, and
+  within ``sim._contact_kernel.CONTACT_MARGIN_M``, where the world checks the grasp every physics
+  step rather than once a control period) arriving at
   -v_c n_b (``match_creep_m_s`` v_c). In the body frame the hand so moves down the stem's axis
   from outside (a body-frame y between the standoff's and rho_c's for the config's handle on a
   face normal: never into the face), and it turns with the target;
 * blend, t in [t1, t1 + t_b] (``match_blend_s``): phi's rate falls from omega to 0 by a cubic
   smoothstep, phi(t) = theta(t1) + omega t_b (s - s^3 + s^4 / 2), s = (t - t1) / t_b; the hand stops
   turning with the target and moves with the handle's centre, which the grasp's relative speed
-  compares it with (a hand turning with the target at the envelope, r_g + r_h + g = 3.3 cm out,
-  moves omega x 3.3 cm faster than the handle's centre: 0.01 m/s at 17 deg/s);
+  compares it with (a hand turning with the target there, r_g + r_h + g = 3.1 cm out, moves
+  omega x 3.1 cm faster than the handle's centre: 0.01 m/s at 18 deg/s);
 * creep, t >= t1: rho falls along n_b at v_c (< the grasp's limit) to
   rho_f = (r_g + r_h - ``contact_overlap_m``) n_b and stays there.
 
@@ -41,7 +48,10 @@ relative speed below the limit: right after the blend, typically before the grip
 (no impact). The planned arrival (``CaptureMission.arrival_s``), from which the capture timeout
 counts, is :attr:`HandleMatch.end_s` = t1 + t_b. After the blend the hand's offset turns in the
 body frame at -omega about the handle: a grasp that has not closed within ~2.5 rad / omega of it
-(1.2 s at 120 deg/s) brings the gripper against the face beside the handle.
+(1.4 s at 100 deg/s) brings the gripper against the face beside the handle. What limits the
+baseline (``benchmarks/spin_sweep.py``): the faster the spin, the fewer arrivals keep the last
+link out of the body (from ~50 deg/s some targets offer none within a turn: the baseline gives
+up), and the less the arm keeps up with a reference turning at omega x 0.33 m.
 
 :class:`HandleMatch` is the readable law (scalar math, the order of the compiled twin
 ``planning._reference_kernel.matched_reference``; ``tests/test_planning.py`` holds them equal).
@@ -132,7 +142,9 @@ class HandleMatch:
         rc = contact + settings.match_gap_m
         rhoc = (rc * nx, rc * ny)
         creep_length = max(rc - (contact - settings.contact_overlap_m), 0.0)
-        return cls(float(arrival_s), settings.match_duration_s, settings.match_blend_s, settings.match_creep_m_s,
+        duration = min(settings.match_duration_s, settings.match_max_turn_rad / abs(omega)) if omega != 0.0 \
+            else settings.match_duration_s
+        return cls(float(arrival_s), duration, settings.match_blend_s, settings.match_creep_m_s,
                    rho0, rhod0, rhoc, creep_length, (nx, ny), target)
 
     @property

@@ -35,10 +35,11 @@ AVF, MIDPOINT = 0, 1
 
 # contact parameters (CON_*), target parameters (TGT_*), capture parameters (CAP_*): packed
 # float arrays, built by ``CaptureWorld``
-CON_K, CON_EXP, CON_CHI, CON_MU, CON_VREG, CON_RG, CON_RH = range(7)
+CON_K, CON_EXP, CON_CHI, CON_MU, CON_VREG, CON_RG, CON_RH, CON_LAST_LINK = range(8)
+N_CON = 8
 TGT_MASS, TGT_INERTIA, TGT_ANCHORED, TGT_OFFSET_X, TGT_OFFSET_Y, TGT_HALF_W, TGT_HALF_H = range(7)
 N_TGT = 7
-CAP_ENVELOPE, CAP_CLOSING, CAP_REL_SPEED, CAP_FORCE = range(4)
+CAP_ENVELOPE, CAP_CLOSING, CAP_REL_SPEED, CAP_FORCE, CAP_SOLID_BODY = range(5)
 # grasp timer (in, out): in-envelope-since [s] (NaN: not in the envelope), time and gap of the
 # last check (NaN: none)
 G_SINCE, G_LAST_T, G_LAST_GAP = range(3)
@@ -100,6 +101,33 @@ def body_distance(tgt, t_pose, px, py):
     qx = abs(c * dx + s * dy) - tgt[TGT_HALF_W]
     qy = abs(c * dy - s * dx) - tgt[TGT_HALF_H]
     return math.hypot(max(qx, 0.0), max(qy, 0.0)) + min(max(qx, qy), 0.0)
+
+
+@njit(cache=True)
+def segment_crosses_body(tgt, t_pose, ax, ay, bx, by):
+    """``target.segment_crosses_body``: whether the segment (ax, ay) -> (bx, by) enters the target's
+    body rectangle at ``t_pose``."""
+    c, s = math.cos(t_pose[2]), math.sin(t_pose[2])
+    ax, ay = ax - t_pose[0], ay - t_pose[1]
+    bx, by = bx - t_pose[0], by - t_pose[1]
+    p0, p1 = c * ax + s * ay, c * ay - s * ax
+    d0, d1 = c * bx + s * by - p0, c * by - s * bx - p1
+    lo, hi = 0.0, 1.0
+    for k in range(2):
+        h = tgt[TGT_HALF_W] if k == 0 else tgt[TGT_HALF_H]
+        p = p0 if k == 0 else p1
+        d = d0 if k == 0 else d1
+        if d == 0.0:
+            if abs(p) > h:
+                return False
+            continue
+        t_a, t_b = (-h - p) / d, (h - p) / d
+        if t_a > t_b:
+            t_a, t_b = t_b, t_a
+        lo, hi = max(lo, t_a), min(hi, t_b)
+        if lo > hi:
+            return False
+    return True
 
 
 @njit(cache=True)

@@ -36,7 +36,7 @@ from flexcapture_env.config import CaptureConfig, ContactConfig
 from flexcapture_env.model.contact import ContactState, contact_frequency_rad_s, evaluate_contact
 from flexcapture_env.model.equations import E, rotation
 from flexcapture_env.model.robot import FlexibleSpaceRobot
-from flexcapture_env.model.target import TargetBody
+from flexcapture_env.model.target import TargetBody, segment_crosses_body
 from flexcapture_env.sim import _contact_kernel
 from flexcapture_env.sim._contact_kernel import CONTACT_MARGIN_M, CONTACT_STABILITY_LIMIT
 from flexcapture_env.sim.stepper import INTEGRATORS, NEWTON_MAX_ITER, NEWTON_TOL, Stepper
@@ -57,8 +57,16 @@ FORCE_LIMIT, ESCAPED, COLLISION = "force_limit", "escaped", "collision"
 WORLD_FAILURE_CODES = (FORCE_LIMIT, ESCAPED, COLLISION)
 
 
+#: a ``COLLISION``'s recorded value when the last link, not the gripper, met the body
+LINK_COLLISION = -1.0
+
+
 def collision_message(overlap_m: float, t_s: float) -> str:
-    """The failure message of a ``COLLISION`` (the batched core's too)."""
+    """The failure message of a ``COLLISION`` (the batched core's too): the gripper's overlap [m],
+    or ``LINK_COLLISION``."""
+    if overlap_m == LINK_COLLISION:
+        return (f"the last link crossed the target's body at t = {t_s:.3f} s (the body is no contact surface: "
+                f"only its handle)")
     return (f"the gripper struck the target's body {1e3 * overlap_m:.2f} mm deep at t = {t_s:.3f} s (the body is "
             f"no contact surface: only its handle)")
 
@@ -114,12 +122,13 @@ class CaptureWorld:
         self.compiled_contact = robot.backend == "numba"
         self._contact_par = np.array([contact.stiffness_N_m_exp, contact.exponent, contact.damping_s_m,
                                       contact.friction_coefficient, contact.friction_regularisation_m_s,
-                                      contact.gripper_radius_m, target.config.handle_radius_m])
+                                      contact.gripper_radius_m, target.config.handle_radius_m,
+                                      float(robot.params.length_m[-1])])
         self._target_par = np.array([target.config.mass_kg, target.config.inertia_kgm2, float(target.anchored),
                                      *np.asarray(target.config.handle_offset_m, dtype=float),
                                      0.5 * target.config.size_m[0], 0.5 * target.config.size_m[1]])
         self._capture_par = np.array([capture.envelope_m, capture.closing_time_s, capture.max_relative_speed_m_s,
-                                      capture.max_contact_force_N])
+                                      capture.max_contact_force_N, float(capture.solid_target_body)])
 
     # ----------------------------------------------------------------- state
     @property
@@ -404,16 +413,26 @@ class CaptureWorld:
         return np.array([com[0], com[1], pose[2] + self.grasp_relative_angle])
 
     def _check_collision(self, hand_pose: np.ndarray) -> None:
-        """Before the grasp, the gripper's disc overlapping the target's body (outside the handle
-        the target is no contact surface: no force is modelled there) fails the capture. Checked
+        """Before the grasp, the gripper's disc overlapping the target's body, or the last link
+        crossing it, fails the capture (outside the handle the target is no contact surface: no
+        force is modelled there). The last link is its chord of its length back from the hand
+        along the hand's direction, the tip's tangent: the links bend by millimetres, so the chord
+        is within ~1 cm of the link (6 mm at a tip slope of 6 mrad); links 1 .. n-1 stay a metre
+        or more from a target the arm reaches (not checked). Checked
         at the start of every control period and after every physics step near the handle: the
         body's corner moves at most (|v| + |omega| r_corner) x the period between checks (7.4 mm
         at 120 deg/s over 10 ms), which bounds the depth a check can first see."""
-        if self.grasped or self.done:
-            return
+        if self.grasped or self.done or not self.capture_cfg.solid_target_body or \
+                not (math.isfinite(hand_pose[0]) and math.isfinite(hand_pose[1]) and math.isfinite(hand_pose[2])):
+            return  # a state gone non-finite is the divergence check's
         overlap = self.contact_cfg.gripper_radius_m - self.target.body_distance_m(hand_pose)
         if overlap > 0.0:
             self.record.fail(COLLISION, collision_message(overlap, self.t))
+            return
+        length, angle = self._contact_par[-1], float(hand_pose[2])
+        root = (hand_pose[0] - length * math.cos(angle), hand_pose[1] - length * math.sin(angle))
+        if segment_crosses_body(self.target.config.size_m, self.target.pose, hand_pose, root):
+            self.record.fail(COLLISION, collision_message(LINK_COLLISION, self.t))
 
     def _check_escape(self) -> None:
         if self.grasped or self.done:
