@@ -324,7 +324,7 @@ class CaptureMission:
         if np.min(body_distance_m(aimed.config.size_m, aimed.pose + t[:, None] * aimed.velocity, points)) < keep:
             return False
         far = t <= T - MATCH_APPROACH_KEEP_OUT_S
-        handles = np.array([aimed.handle_point_at(tk) for tk in t[far]]).reshape(-1, 2)
+        handles = aimed.handle_points_at(t[far])
         return not (handles.size and np.min(np.hypot(*(points[far] - handles).T))
                     < keep + aimed.config.handle_radius_m + 0.5 * s.match_standoff_m)
 

@@ -302,3 +302,12 @@ def test_a_matched_capture_timeout_counts_from_the_end_of_the_blend(spin_deg_s):
     result = mission.run()
     assert result.success, mission.failure
     assert T < result.metrics["capture_time_s"] < mission.arrival_s + s.capture_timeout_s
+
+
+def test_handle_points_at_equals_handle_point_at():
+    """The vectorised prediction of the coasting handle (the matched mission's clearance checks)
+    equals the scalar one to 1e-15 m (numpy's and libm's trigonometry may differ in the last bit)."""
+    cfg = load_config("three_link", overrides=FAST_STEP)
+    target = _moving_target(cfg, 0.002, -0.001, np.deg2rad(70.0))
+    t = np.linspace(0.0, 40.0, 97)
+    np.testing.assert_allclose(target.handle_points_at(t), [target.handle_point_at(tk) for tk in t], rtol=0, atol=1e-15)

@@ -113,6 +113,15 @@ class TargetBody:
         x, y, theta = self.pose + t * self.velocity
         return self._handle_of(x, y, theta)
 
+    def handle_points_at(self, t) -> np.ndarray:
+        """``handle_point_at`` for an array of times t (K,) [s]: (K, 2) [m] (numpy; a predicted
+        path at once)."""
+        t = np.asarray(t, dtype=float)
+        pose = self.pose + t[:, None] * self.velocity
+        ox, oy = self.config.handle_offset_m
+        c, s = np.cos(pose[:, 2]), np.sin(pose[:, 2])
+        return np.column_stack([pose[:, 0] + (c * ox - s * oy), pose[:, 1] + (s * ox + c * oy)])
+
     def handle_motion_at(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(position [m], velocity [m/s], acceleration [m/s^2]) of the handle after coasting for t [s]
         (``handle_point_at``'s position; r = R(theta) offset turning at omega: v + omega E r,
