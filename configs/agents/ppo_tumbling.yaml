@@ -1,0 +1,32 @@
+# Residual PPO on FlexCaptureTumbling-v0, the run in the README's "A tumbling target" (flexcapture
+# train --hyperparams configs/agents/ppo_tumbling.yaml ... --params use_sde:true sde_sample_freq:16
+# --env-kwargs residual_scale:0.3): ppo.yaml's residual start with 64 envs, 256 steps per env and
+# rollout, and a 20x smaller initial std (log_std_init -4.5): wider exploration lost the
+# captures of the task's earlier versions.
+
+FlexCaptureTumbling-v0:
+  n_timesteps: 5000000.0
+  policy: MlpPolicy
+  n_envs: 64
+  policy_kwargs: dict(net_arch=dict(pi=[128, 128], vf=[128, 128]), activation_fn=nn.Tanh,
+    log_std_init=-4.5, ortho_init=False)
+  normalize: dict(norm_obs=False, norm_reward=True)
+  n_steps: 256
+  batch_size: 2048
+  n_epochs: 5
+  learning_rate: 0.0003
+  gamma: 0.995
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  vf_coef: 0.5
+  max_grad_norm: 0.5
+  callback:
+  - agents.residual.ResidualStart:
+      zero_init_actor: true
+      log_std_init: -4.5
+flexcapture_train:
+  FlexCaptureTumbling-v0:
+    eval_freq: 500000
+    eval_episodes: 20
+    checkpoint_freq: 500000
