@@ -233,11 +233,7 @@ class CaptureMission:
         spinning target later capture times every ``INTERCEPT_RETRY_ANGLE_RAD`` of its turn (over
         one turn, at most ``INTERCEPT_MAX_WAIT_S``) whose aim the approach reaches in time (module
         docstring)."""
-        v = self.settings.approach_speed_m_s
-        drift = float(np.hypot(*self.aimed.velocity[:2]))
-        if drift >= v:
-            raise ValueError(f"no intercept: the target drifts at {drift:.4g} m/s, at least the approach speed "
-                             f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
+        drift = self._drift_m_s()
 
         def late(t: float) -> float:  # f(T): > 0 while the aim at T needs longer than T
             return self._aim(self.aimed.handle_point_at(t), hand0)[1] - t
@@ -266,6 +262,16 @@ class CaptureMission:
             if needed <= t:  # reachable by t at the approach speed: arrive at t, a little slower
                 yield aim, t
 
+    def _drift_m_s(self) -> float:
+        """The aimed target's drift speed [m/s]; ``ValueError`` (the baseline gives up) when it is at
+        least the approach speed: no intercept is then bounded."""
+        v = self.settings.approach_speed_m_s
+        drift = float(np.hypot(*self.aimed.velocity[:2]))
+        if drift >= v:
+            raise ValueError(f"no intercept: the target drifts at {drift:.4g} m/s, at least the approach speed "
+                             f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
+        return drift
+
     def _matched(self) -> bool:
         """Whether this mission meets the handle by ``planning.handle_matching`` (a handle faster
         than the grasp closes at, the impedance capture controller, ``match_duration_s`` > 0)."""
@@ -281,10 +287,7 @@ class CaptureMission:
         reference keeps clear of the predicted target (``_clear``)."""
         s = self.settings
         v = s.approach_speed_m_s
-        drift = float(np.hypot(*self.aimed.velocity[:2]))
-        if drift >= v:
-            raise ValueError(f"no intercept: the target drifts at {drift:.4g} m/s, at least the approach speed "
-                             f"({v:g} m/s), so the handle may run away from any approach; the baseline gives up")
+        drift = self._drift_m_s()
         distance = float(np.hypot(*(self.aimed.handle_point() - hand0))) + s.match_standoff_m
         last = intercept_horizon_s(self.config, distance, drift) + INTERCEPT_MAX_WAIT_S
         turn = 2.0 * np.pi / abs(float(self.aimed.velocity[2]))
@@ -311,22 +314,30 @@ class CaptureMission:
         match = HandleMatch.for_arrival(aimed, T, self.settings, self.config.contact.gripper_radius_m)
         reference = match.reference(None)
         t = np.arange(T, match.end_s + CLEARANCE_AFTER_S, CLEARANCE_STEP_S)
-        points = np.array([reference(tk)[0] for tk in t])
-        return bool(np.min(body_distance_m(aimed.config.size_m, aimed.pose + t[:, None] * aimed.velocity, points))
-                    >= self.config.contact.gripper_radius_m + self.settings.match_clearance_m)
+        return self._body_clear(t, np.array([reference(tk)[0] for tk in t]))
+
+    @property
+    def _gripper_keep_m(self) -> float:
+        """How far the hand point keeps from the predicted body: the gripper plus ``match_clearance_m`` [m]."""
+        return self.config.contact.gripper_radius_m + self.settings.match_clearance_m
+
+    def _body_clear(self, t: np.ndarray, points: np.ndarray) -> bool:
+        """Whether hand positions ``points`` (K, 2) at times ``t`` (K,) keep the gripper
+        ``match_clearance_m`` from the predicted target's body."""
+        aimed = self.aimed
+        distance = body_distance_m(aimed.config.size_m, aimed.pose + t[:, None] * aimed.velocity, points)
+        return bool(np.min(distance) >= self._gripper_keep_m)
 
     def _approach_clear(self, t: np.ndarray, points: np.ndarray, T: float) -> bool:
-        """Whether hand positions ``points`` (K, 2) at times ``t`` (K,) of an approach that ends at T
-        keep the gripper ``match_clearance_m`` from the predicted target's body, and half the
-        standoff from its handle but in the last ``MATCH_APPROACH_KEEP_OUT_S``."""
-        s, aimed = self.settings, self.aimed
-        keep = self.config.contact.gripper_radius_m + s.match_clearance_m
-        if np.min(body_distance_m(aimed.config.size_m, aimed.pose + t[:, None] * aimed.velocity, points)) < keep:
+        """``_body_clear`` for an approach that ends at T, which also keeps half the standoff from
+        the handle but in its last ``MATCH_APPROACH_KEEP_OUT_S``."""
+        if not self._body_clear(t, points):
             return False
+        aimed = self.aimed
         far = t <= T - MATCH_APPROACH_KEEP_OUT_S
         handles = aimed.handle_points_at(t[far])
         return not (handles.size and np.min(np.hypot(*(points[far] - handles).T))
-                    < keep + aimed.config.handle_radius_m + 0.5 * s.match_standoff_m)
+                    < self._gripper_keep_m + aimed.config.handle_radius_m + 0.5 * self.settings.match_standoff_m)
 
     def _planned_hand_path(self, plan, q0: np.ndarray, t: np.ndarray) -> np.ndarray:
         """The hand poses (K, 3) (x [m], y [m], angle [rad]) the plan's joint reference gives at times
@@ -435,10 +446,9 @@ class CaptureMission:
     @property
     def arrival_s(self) -> float:
         """The planned arrival at the handle [s], from which the capture timeout counts: the plan's
-        end, or for a matched handle the end of the relative approach (``HandleMatch.end_s``)."""
-        if self.match is None:
-            return self.plan.duration_s
-        return max(self.plan.duration_s, self.match.end_s)
+        end, or for a matched handle the end of its blend (``HandleMatch.end_s``; the match starts
+        at the plan's end)."""
+        return self.plan.duration_s if self.match is None else self.match.end_s
 
     @property
     def time_limit_s(self) -> float:
@@ -478,8 +488,7 @@ class CaptureMission:
             return
         if self.phase == Phase.APPROACH:
             gap = w.last_contact.gap_m if w.last_contact is not None else np.inf
-            if gap <= s.capture_switch_gap_m or w.t >= self.plan.duration_s or \
-                    (self.match is not None and w.t >= self.match.start_s):
+            if gap <= s.capture_switch_gap_m or w.t >= self.plan.duration_s:  # a match starts at the plan's end
                 self.phase = Phase.CAPTURE
         if self.phase == Phase.CAPTURE:
             if w.grasped:

@@ -151,8 +151,7 @@ def _advance_phase(plant_fpar, model_fpar, q, qd, joints, ms, ws, theta_hold, se
         return
     t = ws[wk.W_T]
     if ms[M_PHASE] == P_APPROACH:
-        if ws[wk.W_GAP] <= settings[S_SWITCH_GAP] or t >= ms[M_PLAN_T] or \
-                (ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]):
+        if ws[wk.W_GAP] <= settings[S_SWITCH_GAP] or t >= ms[M_PLAN_T]:  # a match starts at the plan's end
             ms[M_PHASE] = P_CAPTURE
     if ms[M_PHASE] == P_CAPTURE:
         if ws[wk.W_GRASPED] != 0.0:

@@ -33,7 +33,7 @@ from flexcapture_env.planning._reference_kernel import spline_arrays
 from flexcapture_env.planning.handle_matching import N_MATCH
 from flexcapture_env.sim import _contact_kernel as ck
 from flexcapture_env.sim import _world_kernel as wk
-from flexcapture_env.sim.capture import collision_message
+from flexcapture_env.sim.capture import capture_parameters, collision_message, contact_parameters
 from flexcapture_env.sim.stepper import INTEGRATORS
 
 
@@ -108,12 +108,8 @@ class BatchedCapture:
         g[core.G_LIMIT] = first.limit
         g[core.G_RESIDUAL] = first.residual_gain
         self.gains = g
-        self.con = np.array([cfg.contact.stiffness_N_m_exp, cfg.contact.exponent, cfg.contact.damping_s_m,
-                             cfg.contact.friction_coefficient, cfg.contact.friction_regularisation_m_s,
-                             cfg.contact.gripper_radius_m, cfg.target.handle_radius_m,
-                             float(plant.params.length_m[-1])])
-        self.cap = np.array([cfg.capture.envelope_m, cfg.capture.closing_time_s, cfg.capture.max_relative_speed_m_s,
-                             cfg.capture.max_contact_force_N, float(cfg.capture.solid_target_body)])
+        self.con = contact_parameters(cfg.contact, cfg.target.handle_radius_m, plant.params.length_m[-1])
+        self.cap = capture_parameters(cfg.capture)
         self.model_fpar0 = np.ascontiguousarray(model.fpar, dtype=float)
         # per-robot state
         self.plant_fpar = np.zeros((n, n_fpar))

@@ -36,10 +36,11 @@ AVF, MIDPOINT = 0, 1
 # contact parameters (CON_*), target parameters (TGT_*), capture parameters (CAP_*): packed
 # float arrays, built by ``CaptureWorld``
 CON_K, CON_EXP, CON_CHI, CON_MU, CON_VREG, CON_RG, CON_RH, CON_LAST_LINK = range(8)
-N_CON = 8
 TGT_MASS, TGT_INERTIA, TGT_ANCHORED, TGT_OFFSET_X, TGT_OFFSET_Y, TGT_HALF_W, TGT_HALF_H = range(7)
 N_TGT = 7
 CAP_ENVELOPE, CAP_CLOSING, CAP_REL_SPEED, CAP_FORCE, CAP_SOLID_BODY = range(5)
+#: the recorded value of a collision of the last link, not the gripper (``sim.capture.collision_message``)
+LINK_COLLISION = -1.0
 # grasp timer (in, out): in-envelope-since [s] (NaN: not in the envelope), time and gap of the
 # last check (NaN: none)
 G_SINCE, G_LAST_T, G_LAST_GAP = range(3)

@@ -48,8 +48,6 @@ N_WORLD = 24
 #: failure codes: 1 + the index in ``FAILURE_CODES`` ("force_limit", "escaped", "collision", "timeout",
 #: "not_stabilised", "diverged"); 0 none
 FAIL_NONE, FAIL_FORCE, FAIL_ESCAPED, FAIL_COLLISION, FAIL_TIMEOUT, FAIL_NOT_STABILISED, FAIL_DIVERGED = range(7)
-#: W_FAIL_VALUE of a collision of the last link (``sim.capture.LINK_COLLISION``)
-LINK_COLLISION = -1.0
 #: W_FAIL_VALUE of a divergence: the cause
 DIVERGED_NEWTON, DIVERGED_CONTACT_STIFF = 1.0, 2.0
 
@@ -143,7 +141,7 @@ def _check_escape(ws, q, mount, reach_limit_m, tgt):
 def _check_collision(ws, pose_v, con, tgt, cap):
     """``CaptureWorld._check_collision``: before the grasp, the gripper's disc overlapping the
     target's body (W_FAIL_VALUE: the overlap [m]) or the last link's chord crossing it
-    (``LINK_COLLISION``) fails the capture."""
+    (``_contact_kernel.LINK_COLLISION``) fails the capture."""
     if ws[W_GRASPED] != 0.0 or ws[W_FAILURE] != FAIL_NONE or cap[ck.CAP_SOLID_BODY] == 0.0 or \
             not (math.isfinite(pose_v[0]) and math.isfinite(pose_v[1]) and math.isfinite(pose_v[2])):
         return  # a state gone non-finite is the divergence check's
@@ -154,7 +152,7 @@ def _check_collision(ws, pose_v, con, tgt, cap):
     length, angle = con[ck.CON_LAST_LINK], pose_v[2]
     if ck.segment_crosses_body(tgt, ws[W_TX:W_TX + 3], pose_v[0], pose_v[1], pose_v[0] - length * math.cos(angle),
                                pose_v[1] - length * math.sin(angle)):
-        _fail(ws, FAIL_COLLISION, LINK_COLLISION, ws[W_T])
+        _fail(ws, FAIL_COLLISION, ck.LINK_COLLISION, ws[W_T])
 
 
 @njit(cache=True)

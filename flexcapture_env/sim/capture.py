@@ -58,7 +58,20 @@ WORLD_FAILURE_CODES = (FORCE_LIMIT, ESCAPED, COLLISION)
 
 
 #: a ``COLLISION``'s recorded value when the last link, not the gripper, met the body
-LINK_COLLISION = -1.0
+LINK_COLLISION = _contact_kernel.LINK_COLLISION
+
+
+def contact_parameters(contact: ContactConfig, handle_radius_m: float, last_link_m: float) -> np.ndarray:
+    """The contact parameters packed for the kernels (``_contact_kernel.CON_*``)."""
+    return np.array([contact.stiffness_N_m_exp, contact.exponent, contact.damping_s_m, contact.friction_coefficient,
+                     contact.friction_regularisation_m_s, contact.gripper_radius_m, handle_radius_m,
+                     float(last_link_m)])
+
+
+def capture_parameters(capture: CaptureConfig) -> np.ndarray:
+    """The capture condition's parameters packed for the kernels (``_contact_kernel.CAP_*``)."""
+    return np.array([capture.envelope_m, capture.closing_time_s, capture.max_relative_speed_m_s,
+                     capture.max_contact_force_N, float(capture.solid_target_body)])
 
 
 def collision_message(overlap_m: float, t_s: float) -> str:
@@ -120,15 +133,11 @@ class CaptureWorld:
         self.reach_m = float(np.sum(robot.params.length_m))
         #: the compiled contact substeps (``_contact_kernel``) run for the numba backend
         self.compiled_contact = robot.backend == "numba"
-        self._contact_par = np.array([contact.stiffness_N_m_exp, contact.exponent, contact.damping_s_m,
-                                      contact.friction_coefficient, contact.friction_regularisation_m_s,
-                                      contact.gripper_radius_m, target.config.handle_radius_m,
-                                      float(robot.params.length_m[-1])])
+        self._contact_par = contact_parameters(contact, target.config.handle_radius_m, robot.params.length_m[-1])
         self._target_par = np.array([target.config.mass_kg, target.config.inertia_kgm2, float(target.anchored),
                                      *np.asarray(target.config.handle_offset_m, dtype=float),
                                      0.5 * target.config.size_m[0], 0.5 * target.config.size_m[1]])
-        self._capture_par = np.array([capture.envelope_m, capture.closing_time_s, capture.max_relative_speed_m_s,
-                                      capture.max_contact_force_N, float(capture.solid_target_body)])
+        self._capture_par = capture_parameters(capture)
 
     # ----------------------------------------------------------------- state
     @property
@@ -429,7 +438,7 @@ class CaptureWorld:
         if overlap > 0.0:
             self.record.fail(COLLISION, collision_message(overlap, self.t))
             return
-        length, angle = self._contact_par[-1], float(hand_pose[2])
+        length, angle = self._contact_par[_contact_kernel.CON_LAST_LINK], float(hand_pose[2])
         root = (hand_pose[0] - length * math.cos(angle), hand_pose[1] - length * math.sin(angle))
         if segment_crosses_body(self.target.config.size_m, self.target.pose, hand_pose, root):
             self.record.fail(COLLISION, collision_message(LINK_COLLISION, self.t))
