@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import signal
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -135,21 +136,47 @@ def sweepmod_parse(argv: list[str]):
     return build_parser().parse_args(argv)
 
 
-class KillOnce(tune.Callback):
+class KillOnce:
     """SIGKILL the first trial's ``which`` process ("worker": its Ray worker, "train": its train
-    child) once it has reported a checkpoint."""
+    child) once it has written its second checkpoint.
+
+    A thread beside the sweep watches the trial folders on disk every ``WATCH_INTERVAL_S``: Tune's
+    results reach the driver up to ``sweep.POLL_INTERVAL_S`` (2 s) late, and a CI run saw the whole
+    1,500-step trial finish before a kill sent from ``on_trial_result`` landed."""
+
+    WATCH_INTERVAL_S = 0.02
 
     def __init__(self, which: str, out: Path):
-        self.which, self.out, self.killed_at = which, out, None
+        self.which, self.out = which, out
+        self.killed_at: int | None = None
+        self.status_at_kill: str | None = None
         self.trial_dir: Path | None = None
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._watch, daemon=True)
 
-    def on_trial_result(self, iteration, trials, trial, result, **info):
-        if self.killed_at is not None or result.get("timesteps", 0) < 2 * CHECKPOINT_FREQ:
-            return
-        folder = self.out / "trials" / trial.config["variant"] / f"seed{trial.config['seed']}"
-        pids = json.loads((folder / sweepmod.WORKER_FILE).read_text())
-        os.kill(pids[f"{self.which}_pid"], signal.SIGKILL)
-        self.killed_at, self.trial_dir = int(result["timesteps"]), folder
+    def __enter__(self) -> KillOnce:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self._stop.set()
+        self._thread.join()
+
+    def _watch(self) -> None:
+        while not self._stop.wait(self.WATCH_INTERVAL_S):
+            for pid_file in sorted((self.out / "trials").glob(f"*/seed*/{sweepmod.WORKER_FILE}")):
+                folder = pid_file.parent
+                progress = sweepmod.trial_progress(folder)
+                if progress["timesteps"] < 2 * CHECKPOINT_FREQ:
+                    continue
+                try:
+                    pids = json.loads(pid_file.read_text())
+                except ValueError:  # caught mid-write
+                    continue
+                os.kill(pids[f"{self.which}_pid"], signal.SIGKILL)
+                self.killed_at, self.trial_dir = int(progress["timesteps"]), folder
+                self.status_at_kill = progress["run_status"]
+                return
 
 
 @pytest.mark.slow
@@ -157,9 +184,10 @@ class KillOnce(tune.Callback):
 def test_killed_trial_is_retried_from_its_checkpoint(ray_runtime, tmp_path, which):
     out = tmp_path / f"kill_{which}"
     steps = 1500
-    kill = KillOnce(which, out)
-    assert sweepmod.run_sweep(sweepmod_parse(sweep_args(out, steps, "--max-failures", "2")), callbacks=[kill]) == 0
-    assert kill.killed_at is not None, "the trial finished before it could be killed"
+    with KillOnce(which, out) as kill:
+        assert sweepmod.run_sweep(sweepmod_parse(sweep_args(out, steps, "--max-failures", "2"))) == 0
+    assert kill.killed_at is not None, "no trial reached its second checkpoint"
+    assert kill.status_at_kill == "running", f"the kill landed on a {kill.status_at_kill} run"
     run = read_run(kill.trial_dir)
     # PPO collects whole rollouts: a run stopped mid-rollout (SIGTERM) ends up to n_steps past the total
     assert run["status"] == "finished" and steps <= run["num_timesteps"] < steps + PPO_ROLLOUT_STEPS
