@@ -291,6 +291,15 @@ def test_core_episodes_equal_the_readable_path_random_residual() -> None:
     _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"]}, [3, 4], 5))
 
 
+def test_core_episodes_equal_the_readable_path_with_a_phase_gated_residual() -> None:
+    """``residual_phases=["CAPTURE"]``: full-scale random actions act only in the capture phase,
+    in the core as in the readable path (the same steps, observations and rewards)."""
+    from flexcapture_env.registration import ENV_KWARGS
+
+    _assert_pairs(_episode_pair({"config": "three_link", **ENV_KWARGS["FlexCapture-v0"],
+                                 "residual_phases": ["CAPTURE"]}, [3, 4], 5))
+
+
 @pytest.mark.parametrize("residual_seed", [None, 7])
 def test_core_episodes_equal_the_readable_path_with_the_midpoint(residual_seed) -> None:
     """The projected midpoint step at 2.5 ms, zero and full-scale random residuals: the core

@@ -222,6 +222,41 @@ def test_randomisation_within_ranges():
         assert m.model.robot_config.links == cfg.robot.links
 
 
+# ------------------------------------------------------------------------------ phase-gated residual
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_residual_acts_only_in_its_phases(engine):
+    """``residual_phases=["CAPTURE"]``: a full-scale action leaves the approach to the baseline
+    (tau = tau_b, no effort cost) and moves the torque away from it in the capture phase."""
+    env = make(randomize=False, engine=engine, residual_phases=["capture"])
+    env.reset(seed=0)
+    one = np.ones(env.action_space.shape, dtype=np.float32)
+    seen = set()
+    for _ in range(2000):
+        phase = env.unwrapped.mission.phase.name if engine == "reference" else None
+        _, _, term, trunc, info = env.step(one)
+        phase = phase or info["phase"]
+        gap = float(np.max(np.abs(info["tau_applied"] - info["tau_baseline"])))
+        if info["reward_terms"]["effort"] == 0.0:
+            assert gap == 0.0
+        if phase == "APPROACH":
+            assert gap == 0.0 and info["reward_terms"]["effort"] == 0.0
+        seen.add((phase, gap == 0.0))
+        if term or trunc:
+            break
+    assert ("APPROACH", True) in seen and ("CAPTURE", False) in seen, seen
+
+
+@pytest.mark.parametrize("phases, message", [
+    (["GRASP"], "unknown 'GRASP'"), ([], "no phase"), (["CAPTURE", "capture"], "a repeated phase"),
+    (3, "must be None or a list"),
+])
+def test_residual_phases_refuses_bad_values(phases, message):
+    with pytest.raises(ValueError, match=message):
+        make(residual_phases=phases)
+    with pytest.raises(ValueError, match="action_mode='residual' only"):
+        make(action_mode="torque", residual_phases=["CAPTURE"])
+
+
 # ------------------------------------------------------------------------------ baseline equivalence
 def test_zero_residual_equals_the_baseline_mission():
     """A full randomised episode with zero actions equals CaptureMission run directly on the same

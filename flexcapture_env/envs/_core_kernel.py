@@ -5,7 +5,7 @@ what the readable per-robot path does in Python (``CaptureTask.step`` over ``Cap
 and ``CaptureWorld``):
 
 1. action -> torque: tau = clip(tau_b + residual_gain a, -L, L) (residual) or L a (torque), a
-   clipped to [-1, 1];
+   clipped to [-1, 1] (residual: a = 0 outside the phases of ``S_RESIDUAL_PHASES``);
 2. the world over the control period (``sim._world_kernel.world_period``);
 3. the phase machine (``CaptureMission._advance_phase``) and the history the metrics need, kept
    as running sums (``CaptureMission.metrics``): max base attitude deviation, tracking error
@@ -74,8 +74,8 @@ STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 (S_DT, S_PERIOD, S_N_STEPS, S_N_SUB, S_SWITCH_GAP, S_TIMEOUT, S_STABILISE_T, S_STABILISED_RATE, S_MASS_SCALE,
  S_CAP_INERTIA_X, S_CAP_INERTIA_Y, S_CAP_DAMPING_X, S_CAP_DAMPING_Y, S_CAP_STIFFNESS_X, S_CAP_STIFFNESS_Y,
  S_NULL_DAMPING, S_SINGULAR, S_IMPEDANCE, S_RESIDUAL, S_REACH_LIMIT, S_MOUNT_X, S_MOUNT_Y, S_VIBRATION_WINDOW,
- S_TIME_TOL, S_INTEGRATOR, S_TARGET_MOTION) = range(26)
-N_SETTINGS = 26
+ S_TIME_TOL, S_INTEGRATOR, S_TARGET_MOTION, S_RESIDUAL_PHASES) = range(27)
+N_SETTINGS = 27
 
 # ---- per-joint gains (rows)
 G_KP, G_KD, G_STAB_KP, G_STAB_KD, G_VIBRATION, G_LIMIT, G_RESIDUAL = range(7)
@@ -280,10 +280,12 @@ def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joint
     nj = joints.shape[0]
     limit = gains[G_LIMIT]
     residual = settings[S_RESIDUAL] != 0.0
+    # the residual acts in the phases of the bit mask S_RESIDUAL_PHASES (bit p: phase p), else a = 0
+    acting = not residual or ((int(settings[S_RESIDUAL_PHASES]) >> int(ms[M_PHASE])) & 1) == 1
     a = np.empty(nj)
     effort = 0.0
     for j in range(nj):
-        a[j] = min(max(action[j], -1.0), 1.0)
+        a[j] = min(max(action[j], -1.0), 1.0) if acting else 0.0
         if residual:
             tau_applied[j] = min(max(tau_b[j] + gains[G_RESIDUAL, j] * a[j], -limit[j]), limit[j])
             effort += a[j] * a[j]

@@ -91,6 +91,7 @@ class BatchedCapture:
         s[core.S_SINGULAR] = SINGULAR_CONDITION
         s[core.S_IMPEDANCE] = float(mission_cfg.capture_controller != "computed_torque")
         s[core.S_RESIDUAL] = float(options.action_mode == "residual")
+        s[core.S_RESIDUAL_PHASES] = options.residual_phase_mask()
         s[core.S_REACH_LIMIT] = float(np.sum(plant.params.length_m)) + cfg.capture.escape_margin_m
         s[core.S_MOUNT_X:core.S_MOUNT_Y + 1] = plant.params.joint1_mount_m
         s[core.S_VIBRATION_WINDOW] = VIBRATION_WINDOW_S

@@ -59,6 +59,8 @@ FAILURE_CODES = (*MISSION_FAILURE_CODES, DIVERGED, TIME_LIMIT)
 DIVERGENCE_ERRORS = (SimulationDiverged, ContactTooStiff, SingularConfigurationError, np.linalg.LinAlgError,
                      FloatingPointError)
 ACTION_MODES = ("residual", "torque")
+#: the phases an env step can run in, where ``residual_phases`` may let the residual act
+RESIDUAL_PHASES = ("APPROACH", "CAPTURE", "STABILISE")
 #: how the env steps its episode: the batched compiled core (``envs.batched``) or the readable
 #: per-robot path it is tested against (``CaptureTask`` over ``CaptureMission``)
 ENGINES = ("compiled", "reference")
@@ -88,6 +90,8 @@ class EnvOptions:
     integrator: str | None = None
     action_mode: str = "residual"
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
+    #: the phases (names of ``RESIDUAL_PHASES``) in which the residual acts; None: all of them
+    residual_phases: object = None
     reward_weights: Mapping | None = None
     randomize: bool = True
     target_position_range_m: object = DEFAULT_TARGET_POSITION_RANGE_M
@@ -165,6 +169,7 @@ class EnvOptions:
                 and 0 < self.residual_scale <= 2):
             raise ValueError(f"residual_scale must be a fraction of the torque limit in (0, 2], got "
                              f"{self.residual_scale!r}")
+        self.residual_phase_mask()  # validates residual_phases
         if not isinstance(self.randomize, (bool, np.bool_)):
             raise ValueError(f"randomize must be True or False, got {self.randomize!r}")
         if not isinstance(self.observe_target_motion, (bool, np.bool_)):
@@ -189,6 +194,27 @@ class EnvOptions:
             if value is not None and not (isinstance(value, (int, float)) and np.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be None or a positive number, got {value!r}")
         self.ranges()  # validates the ranges
+
+    def residual_phase_mask(self) -> int:
+        """``residual_phases`` as a bit mask over ``mission.Phase`` values (bit p: the residual acts in
+        phase p); ValueError for an unknown or repeated name, an empty list, or phases in torque mode."""
+        if self.residual_phases is None:
+            return sum(1 << Phase[name] for name in RESIDUAL_PHASES)
+        names = [self.residual_phases] if isinstance(self.residual_phases, str) else self.residual_phases
+        try:
+            names = [str(n).upper() for n in names]
+        except TypeError:
+            raise ValueError(f"residual_phases must be None or a list of phase names from {RESIDUAL_PHASES}, "
+                             f"got {self.residual_phases!r}") from None
+        if self.action_mode != "residual":
+            raise ValueError(f"residual_phases applies to action_mode='residual' only, not {self.action_mode!r}")
+        unknown = [n for n in names if n not in RESIDUAL_PHASES]
+        if not names or unknown or len(set(names)) < len(names):
+            why = f"unknown {quote_with_hints(unknown, RESIDUAL_PHASES)}" if unknown else \
+                "no phase" if not names else "a repeated phase"
+            raise ValueError(f"residual_phases: {why}; give a list of phase names from {RESIDUAL_PHASES} "
+                             f"(or None for all), got {self.residual_phases!r}")
+        return sum(1 << Phase[name] for name in names)
 
     def ranges(self) -> RandomizationRanges:
         return RandomizationRanges(self.target_position_range_m, self.target_mass_scale_range,
@@ -292,6 +318,7 @@ class CaptureTask:
         self.n_joints = self.config.robot.n_links
         self.limit = np.asarray(self.config.control.torque_limit_Nm, dtype=float)
         self.residual_gain = options.residual_scale * self.limit
+        self.residual_phase_mask = options.residual_phase_mask()
         self.layout = ObservationLayout.build(self.n_joints, self.limit, options.observation_scales,
                                               bool(options.observe_target_motion))
         self.model = estimated_model(self.config)
@@ -350,8 +377,15 @@ class CaptureTask:
         self.hand_rate = float(velocity[2])
 
     # ---------------------------------------------------------------- actions
-    def torque(self, action: np.ndarray) -> np.ndarray:
+    def acting_action(self, action: np.ndarray) -> np.ndarray:
+        """The clipped action; in residual mode zero in a phase outside ``residual_phases``."""
         a = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip's ufuncs, without its overhead
+        if self.options.action_mode == "residual" and not (self.residual_phase_mask >> int(self.mission.phase)) & 1:
+            return np.zeros_like(a)
+        return a
+
+    def torque(self, a: np.ndarray) -> np.ndarray:
+        """The applied torque of the acting action ``a`` (``acting_action``)."""
         if self.options.action_mode == "residual":
             return np.minimum(np.maximum(self.tau_baseline + self.residual_gain * a, -self.limit), self.limit)
         return self.limit * a
@@ -365,6 +399,7 @@ class CaptureTask:
         if self.ended:
             raise RuntimeError("no episode is running (not reset yet, or it has ended): call reset() before step()")
         m, w = self.mission, self.mission.world
+        action = self.acting_action(action)
         tau = self.torque(action)
         self.tau_applied = tau
         tau_b = self.tau_baseline
@@ -425,8 +460,7 @@ class CaptureTask:
             row[COL["step_force_N"]] = 0.0
         row[COL["strain_energy_J"]] = m.history.strain_energy[-1] if self.failure != DIVERGED else \
             _safe_strain(w)
-        a = np.minimum(np.maximum(action, -1.0), 1.0) if self.options.action_mode == "residual" \
-            else self.tau_applied / self.limit
+        a = action if self.options.action_mode == "residual" else self.tau_applied / self.limit
         sq = 0.0
         for value in a:  # mean(a^2): numpy's small-array summation order, without its overhead
             sq += value * value
@@ -549,7 +583,10 @@ class FlexCaptureEnv(gym.Env):
 
     * ``action_mode="residual"`` (default): tau = clip(tau_b + residual_scale * L * a, -L, L);
       ``residual_scale`` (default 0.2) is the residual's full scale as a fraction of the limit.
-      A zero action reproduces the baseline controller exactly.
+      A zero action reproduces the baseline controller exactly. ``residual_phases`` (default
+      None: all) lists the phases in which the residual acts (of ``"APPROACH"``, ``"CAPTURE"``,
+      ``"STABILISE"``, the phase at the start of the step); in the others a = 0 (tau = tau_b,
+      no effort).
     * ``action_mode="torque"``: tau = L * a, pure RL.
 
     A NaN or infinite action, a wrong shape or a non-numeric dtype raises ``ValueError``.
@@ -647,7 +684,8 @@ class FlexCaptureEnv(gym.Env):
       ``physics_dt_s=0.0025`` for ``three_link`` (four physics steps per control period;
       ``flexcapture_env.registration`` gives its accuracy against the AVF at 0.5 ms),
       ``FlexCapturePaper-v0`` with the config's AVF at 1 ms;
-    * ``action_mode``, ``residual_scale``: above; ``reward_weights``: dict of term -> weight;
+    * ``action_mode``, ``residual_scale``, ``residual_phases``: above; ``reward_weights``: dict of
+      term -> weight;
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
       ``tip_mass_scale_range`` ((0.9, 1.1)), ``target_velocity_range_m_s`` (0: at rest; half-width
@@ -689,7 +727,8 @@ class FlexCaptureEnv(gym.Env):
       baseline's metrics within 0.7 % of the AVF at 0.5 ms (the AVF at 5 ms: 1.0 %), at less
       cost per period. Results made before reproduce with ``integrator="avf",
       physics_dt_s=0.005``. The target-motion kwargs and ``observe_target_motion`` are new and
-      off by default (the same episodes).
+      off by default (the same episodes); so is ``residual_phases`` (default: every phase, as
+      before).
     * ``FlexCaptureTumbling-v0`` (2026-12-16, new): the tumbling target above; with its motion
       ranges at zero it reproduces ``FlexCapture-v0``'s baseline episodes (test). Before any
       release, the same day: the baseline matches the hand to a fast handle at the grasp, and
