@@ -364,6 +364,28 @@ def test_core_equals_the_readable_path_with_a_tumbling_target(residual_seed, rel
                                  "observe_target_motion": True}, [0, 1, 2], residual_seed), rel_tol)
 
 
+def test_core_equals_the_readable_path_with_a_spin_gated_residual() -> None:
+    """``residual_min_spin_rate_rad_s``: full-scale random actions act only in the episodes whose
+    target spins at least that fast, in the core as in the readable path (seeds chosen so that
+    both kinds of episode are in the batch)."""
+    from gymnasium.utils import seeding
+
+    from flexcapture_env.envs.batched import BatchedCapture
+    from flexcapture_env.envs.capture_env import EnvOptions
+    from flexcapture_env.registration import ENV_KWARGS
+
+    kwargs = {"config": "three_link", **ENV_KWARGS["FlexCapture-v0"], "target_velocity_range_m_s": 0.0005,
+              "target_spin_rate_range_rad_s": (0.002, 0.008), "observe_target_motion": True,
+              "residual_min_spin_rate_rad_s": 0.005}
+    seeds = [0, 1, 2]
+    core = BatchedCapture(EnvOptions.from_kwargs(kwargs), len(seeds))
+    for i, s in enumerate(seeds):
+        core.reset_robot(i, seeding.np_random(s)[0])
+    gates = [bool(task.residual_on) for task in core.tasks]
+    assert True in gates and False in gates, gates
+    _assert_pairs(_episode_pair(kwargs, seeds, 5), CHAOTIC_REL_TOL)
+
+
 def test_core_equals_the_readable_path_through_a_matched_capture_and_a_collision() -> None:
     """Issue 13: fast spins (the matched mission: standoff, co-rotating approach, blend, creep) and the
     rest-to-rest intercept (``match_duration_s: 0``) at the same spins, where the target's body

@@ -257,6 +257,31 @@ def test_residual_phases_refuses_bad_values(phases, message):
         make(action_mode="torque", residual_phases=["CAPTURE"])
 
 
+@pytest.mark.parametrize("engine", ["compiled", "reference"])
+def test_residual_acts_only_for_a_target_spinning_fast_enough(engine):
+    """``residual_min_spin_rate_rad_s``: with the target's spin fixed below the gate a full-scale
+    action leaves every step to the baseline (tau = tau_b, no effort cost); at the gate it moves
+    the torque from the first step on."""
+    gate = 0.01
+    env = make(randomize=False, engine=engine, residual_min_spin_rate_rad_s=gate)
+    one = np.ones(env.action_space.shape, dtype=np.float32)
+    for spin, acts in ((0.5 * gate, False), (-gate, True), (0.0, False)):
+        env.reset(seed=0, options={"target_spin_rate_rad_s": spin})
+        for _ in range(50):
+            _, _, term, trunc, info = env.step(one)
+            gap = float(np.max(np.abs(info["tau_applied"] - info["tau_baseline"])))
+            assert (gap > 0.0) == acts and (info["reward_terms"]["effort"] != 0.0) == acts, (spin, gap)
+            assert not (term or trunc)
+
+
+@pytest.mark.parametrize("gate", [-0.1, float("nan"), "fast", True])
+def test_residual_min_spin_rate_refuses_bad_values(gate):
+    with pytest.raises(ValueError, match="residual_min_spin_rate_rad_s must be a spin rate >= 0"):
+        make(residual_min_spin_rate_rad_s=gate)
+    with pytest.raises(ValueError, match="action_mode='residual' only"):
+        make(action_mode="torque", residual_min_spin_rate_rad_s=0.5)
+
+
 # ------------------------------------------------------------------------------ baseline equivalence
 def test_zero_residual_equals_the_baseline_mission():
     """A full randomised episode with zero actions equals CaptureMission run directly on the same

@@ -167,6 +167,7 @@ class BatchedCapture:
         ms[core.M_PLAN_T] = m.plan.duration_s
         ms[core.M_TIME_LIMIT] = m.time_limit_s
         ms[core.M_ARRIVAL] = m.arrival_s
+        ms[core.M_RESIDUAL_ON] = float(task.residual_on)
         ms[core.M_CAP_X:core.M_CAP_Y + 1] = m.capture_point
         ms[core.M_CART_X0:core.M_CART_Y0 + 1] = m.plan.cartesian.start_xy
         ms[core.M_CART_DX:core.M_CART_DY + 1] = m.plan.cartesian.displacement

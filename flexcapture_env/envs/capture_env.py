@@ -92,6 +92,9 @@ class EnvOptions:
     residual_scale: float = DEFAULT_RESIDUAL_SCALE
     #: the phases (names of ``RESIDUAL_PHASES``) in which the residual acts; None: all of them
     residual_phases: object = None
+    #: the residual acts only in episodes whose target spins at least this fast at reset
+    #: (|omega_T|, rad/s); in the others a = 0 throughout. 0: every episode
+    residual_min_spin_rate_rad_s: float = 0.0
     reward_weights: Mapping | None = None
     randomize: bool = True
     target_position_range_m: object = DEFAULT_TARGET_POSITION_RANGE_M
@@ -170,6 +173,13 @@ class EnvOptions:
             raise ValueError(f"residual_scale must be a fraction of the torque limit in (0, 2], got "
                              f"{self.residual_scale!r}")
         self.residual_phase_mask()  # validates residual_phases
+        gate = self.residual_min_spin_rate_rad_s
+        if not (isinstance(gate, (int, float)) and not isinstance(gate, bool) and np.isfinite(gate) and gate >= 0):
+            raise ValueError(f"residual_min_spin_rate_rad_s must be a spin rate >= 0 [rad/s] (0: the residual acts in "
+                             f"every episode), got {gate!r}")
+        if gate > 0 and self.action_mode != "residual":
+            raise ValueError(f"residual_min_spin_rate_rad_s applies to action_mode='residual' only, not "
+                             f"{self.action_mode!r}")
         if not isinstance(self.randomize, (bool, np.bool_)):
             raise ValueError(f"randomize must be True or False, got {self.randomize!r}")
         if not isinstance(self.observe_target_motion, (bool, np.bool_)):
@@ -354,6 +364,7 @@ class CaptureTask:
             self._inv_length = 1.0 / np.asarray(plant.params.length_m, dtype=float)
             self._joints = plant.joint_slice
         self.q0 = m.world.q.copy()
+        self.residual_on = abs(self.params.target_spin_rate_rad_s) >= self.options.residual_min_spin_rate_rad_s
         self.target_angle0 = float(m.world.target.pose[2])
         self.time_limit_s = m.time_limit_s
         self.failure: str | None = None
@@ -378,9 +389,11 @@ class CaptureTask:
 
     # ---------------------------------------------------------------- actions
     def acting_action(self, action: np.ndarray) -> np.ndarray:
-        """The clipped action; in residual mode zero in a phase outside ``residual_phases``."""
+        """The clipped action; in residual mode zero in a phase outside ``residual_phases`` and
+        throughout an episode whose target spins slower than ``residual_min_spin_rate_rad_s``."""
         a = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip's ufuncs, without its overhead
-        if self.options.action_mode == "residual" and not (self.residual_phase_mask >> int(self.mission.phase)) & 1:
+        if self.options.action_mode == "residual" and not (
+                self.residual_on and (self.residual_phase_mask >> int(self.mission.phase)) & 1):
             return np.zeros_like(a)
         return a
 
@@ -586,7 +599,11 @@ class FlexCaptureEnv(gym.Env):
       A zero action reproduces the baseline controller exactly. ``residual_phases`` (default
       None: all) lists the phases in which the residual acts (of ``"APPROACH"``, ``"CAPTURE"``,
       ``"STABILISE"``, the phase at the start of the step); in the others a = 0 (tau = tau_b,
-      no effort).
+      no effort). ``residual_min_spin_rate_rad_s`` (default 0: every episode) lets it act only
+      in episodes whose target spins at least that fast at reset (|omega_T| >= the gate, the
+      drawn or reset-option spin rate, which the observation's ``target_spin_rate`` shows); in
+      the others the episode is the baseline's, whatever the action. A residual for the fast
+      spins where the baseline fails, leaving it the targets it already captures.
     * ``action_mode="torque"``: tau = L * a, pure RL.
 
     A NaN or infinite action, a wrong shape or a non-numeric dtype raises ``ValueError``.
@@ -684,8 +701,8 @@ class FlexCaptureEnv(gym.Env):
       ``physics_dt_s=0.0025`` for ``three_link`` (four physics steps per control period;
       ``flexcapture_env.registration`` gives its accuracy against the AVF at 0.5 ms),
       ``FlexCapturePaper-v0`` with the config's AVF at 1 ms;
-    * ``action_mode``, ``residual_scale``, ``residual_phases``: above; ``reward_weights``: dict of
-      term -> weight;
+    * ``action_mode``, ``residual_scale``, ``residual_phases``, ``residual_min_spin_rate_rad_s``:
+      above; ``reward_weights``: dict of term -> weight;
     * ``randomize`` (True), ``target_position_range_m`` (0.05, half-width per axis),
       ``target_mass_scale_range`` ((0.8, 1.25)), ``link_stiffness_scale_range`` ((0.9, 1.1)),
       ``tip_mass_scale_range`` ((0.9, 1.1)), ``target_velocity_range_m_s`` (0: at rest; half-width
@@ -727,8 +744,8 @@ class FlexCaptureEnv(gym.Env):
       baseline's metrics within 0.7 % of the AVF at 0.5 ms (the AVF at 5 ms: 1.0 %), at less
       cost per period. Results made before reproduce with ``integrator="avf",
       physics_dt_s=0.005``. The target-motion kwargs and ``observe_target_motion`` are new and
-      off by default (the same episodes); so is ``residual_phases`` (default: every phase, as
-      before).
+      off by default (the same episodes); so are ``residual_phases`` (default: every phase, as
+      before) and ``residual_min_spin_rate_rad_s`` (default 0: every episode).
     * ``FlexCaptureTumbling-v0`` (2026-12-16, new): the tumbling target above; with its motion
       ranges at zero it reproduces ``FlexCapture-v0``'s baseline episodes (test). Before any
       release, the same day: the baseline matches the hand to a fast handle at the grasp, and
