@@ -1,8 +1,11 @@
 # Residual PPO on FlexCaptureTumbling-v0, the run in the README's "A tumbling target" (flexcapture
 # train --hyperparams configs/agents/ppo_tumbling.yaml ... --params use_sde:true sde_sample_freq:16
-# --env-kwargs residual_scale:0.3 'reward_weights:{"impact_peak": 100}'): ppo.yaml's residual start
-# with 64 envs, 256 steps per env and rollout, and a 20x smaller initial std (log_std_init -4.5):
-# wider exploration lost the captures of the task's earlier versions.
+# --env-kwargs residual_scale:0.3 'reward_weights:{"impact_peak": 100}'
+# 'target_spin_rate_range_rad_s:[0.8726646259971648, 1.7453292519943295]': trained on the spins of
+# 50-100 deg/s only, where the baseline fails; evaluated with residual_min_spin_rate_rad_s at the
+# same 50 deg/s and residual_phases [APPROACH, CAPTURE]): ppo.yaml's residual start with 64 envs,
+# 256 steps per env and rollout, and a 20x smaller initial std (log_std_init -4.5): wider
+# exploration lost the captures of the task's earlier versions.
 
 FlexCaptureTumbling-v0:
   n_timesteps: 5000000.0
