@@ -381,7 +381,7 @@ def test_core_equals_the_readable_path_with_a_spin_gated_residual() -> None:
     core = BatchedCapture(EnvOptions.from_kwargs(kwargs), len(seeds))
     for i, s in enumerate(seeds):
         core.reset_robot(i, seeding.np_random(s)[0])
-    gates = [bool(task.residual_on) for task in core.tasks]
+    gates = [task.residual_phases != 0 for task in core.tasks]
     assert True in gates and False in gates, gates
     _assert_pairs(_episode_pair(kwargs, seeds, 5), CHAOTIC_REL_TOL)
 

@@ -5,8 +5,7 @@ what the readable per-robot path does in Python (``CaptureTask.step`` over ``Cap
 and ``CaptureWorld``):
 
 1. action -> torque: tau = clip(tau_b + residual_gain a, -L, L) (residual) or L a (torque), a
-   clipped to [-1, 1] (residual: a = 0 outside the phases of ``S_RESIDUAL_PHASES`` and in an
-   episode with ``M_RESIDUAL_ON`` = 0);
+   clipped to [-1, 1] (residual: a = 0 outside the episode's phases ``M_RESIDUAL_PHASES``);
 2. the world over the control period (``sim._world_kernel.world_period``);
 3. the phase machine (``CaptureMission._advance_phase``) and the history the metrics need, kept
    as running sums (``CaptureMission.metrics``): max base attitude deviation, tracking error
@@ -64,7 +63,7 @@ P_OBSERVE, P_APPROACH, P_CAPTURE, P_STABILISE, P_DONE, P_FAILED = range(6)
 (M_PHASE, M_PLAN_T, M_TIME_LIMIT, M_CAP_X, M_CAP_Y, M_CART_X0, M_CART_Y0, M_CART_DX, M_CART_DY, M_Q0_X, M_Q0_Y,
  M_Q0_TH, M_D0, M_D_PREV, M_WAS_GRASPED, M_PREV_PEAK, M_TRUNCATED, M_ENDED, M_MAX_ATT, M_TRACK_SQ, M_TRACK_N,
  M_EFFORT, M_RING_HEAD, M_RING_N, M_LAST_T, M_LAST_QX, M_LAST_QY, M_STRAIN, M_HAND_X, M_HAND_Y, M_HAND_VX,
- M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W, M_MATCH_ON, M_ARRIVAL, M_RESIDUAL_ON) = range(39)
+ M_HAND_VY, M_HAND_ANGLE, M_STATUS, M_TTH0, M_HAND_W, M_MATCH_ON, M_ARRIVAL, M_RESIDUAL_PHASES) = range(39)
 #: the moving handle's match (``planning.handle_matching.HandleMatch.packed``, its start first) from here
 M_MATCH = 39
 N_MISSION = M_MATCH + N_MATCH
@@ -75,8 +74,8 @@ STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 (S_DT, S_PERIOD, S_N_STEPS, S_N_SUB, S_SWITCH_GAP, S_TIMEOUT, S_STABILISE_T, S_STABILISED_RATE, S_MASS_SCALE,
  S_CAP_INERTIA_X, S_CAP_INERTIA_Y, S_CAP_DAMPING_X, S_CAP_DAMPING_Y, S_CAP_STIFFNESS_X, S_CAP_STIFFNESS_Y,
  S_NULL_DAMPING, S_SINGULAR, S_IMPEDANCE, S_RESIDUAL, S_REACH_LIMIT, S_MOUNT_X, S_MOUNT_Y, S_VIBRATION_WINDOW,
- S_TIME_TOL, S_INTEGRATOR, S_TARGET_MOTION, S_RESIDUAL_PHASES) = range(27)
-N_SETTINGS = 27
+ S_TIME_TOL, S_INTEGRATOR, S_TARGET_MOTION) = range(26)
+N_SETTINGS = 26
 
 # ---- per-joint gains (rows)
 G_KP, G_KD, G_STAB_KP, G_STAB_KD, G_VIBRATION, G_LIMIT, G_RESIDUAL = range(7)
@@ -281,10 +280,9 @@ def robot_period(action, plant_fpar, model_fpar, ipar, D, free, angle_row, joint
     nj = joints.shape[0]
     limit = gains[G_LIMIT]
     residual = settings[S_RESIDUAL] != 0.0
-    # the residual acts in the phases of the bit mask S_RESIDUAL_PHASES (bit p: phase p) of an episode
-    # whose target spins fast enough (M_RESIDUAL_ON, ``CaptureTask.residual_on``), else a = 0
-    acting = not residual or (ms[M_RESIDUAL_ON] != 0.0
-                              and ((int(settings[S_RESIDUAL_PHASES]) >> int(ms[M_PHASE])) & 1) == 1)
+    # the residual acts in the phases of the episode's bit mask (bit p: phase p;
+    # ``CaptureTask.residual_phases``), else a = 0
+    acting = not residual or ((int(ms[M_RESIDUAL_PHASES]) >> int(ms[M_PHASE])) & 1) == 1
     a = np.empty(nj)
     effort = 0.0
     for j in range(nj):

@@ -91,7 +91,6 @@ class BatchedCapture:
         s[core.S_SINGULAR] = SINGULAR_CONDITION
         s[core.S_IMPEDANCE] = float(mission_cfg.capture_controller != "computed_torque")
         s[core.S_RESIDUAL] = float(options.action_mode == "residual")
-        s[core.S_RESIDUAL_PHASES] = options.residual_phase_mask()
         s[core.S_REACH_LIMIT] = float(np.sum(plant.params.length_m)) + cfg.capture.escape_margin_m
         s[core.S_MOUNT_X:core.S_MOUNT_Y + 1] = plant.params.joint1_mount_m
         s[core.S_VIBRATION_WINDOW] = VIBRATION_WINDOW_S
@@ -167,7 +166,7 @@ class BatchedCapture:
         ms[core.M_PLAN_T] = m.plan.duration_s
         ms[core.M_TIME_LIMIT] = m.time_limit_s
         ms[core.M_ARRIVAL] = m.arrival_s
-        ms[core.M_RESIDUAL_ON] = float(task.residual_on)
+        ms[core.M_RESIDUAL_PHASES] = task.residual_phases
         ms[core.M_CAP_X:core.M_CAP_Y + 1] = m.capture_point
         ms[core.M_CART_X0:core.M_CART_Y0 + 1] = m.plan.cartesian.start_xy
         ms[core.M_CART_DX:core.M_CART_DY + 1] = m.plan.cartesian.displacement

@@ -364,7 +364,10 @@ class CaptureTask:
             self._inv_length = 1.0 / np.asarray(plant.params.length_m, dtype=float)
             self._joints = plant.joint_slice
         self.q0 = m.world.q.copy()
-        self.residual_on = abs(self.params.target_spin_rate_rad_s) >= self.options.residual_min_spin_rate_rad_s
+        #: the phases this episode's residual acts in (bit mask over ``Phase``): none for a target
+        #: spinning slower than ``residual_min_spin_rate_rad_s``
+        fast = abs(self.params.target_spin_rate_rad_s) >= self.options.residual_min_spin_rate_rad_s
+        self.residual_phases = self.residual_phase_mask if fast else 0
         self.target_angle0 = float(m.world.target.pose[2])
         self.time_limit_s = m.time_limit_s
         self.failure: str | None = None
@@ -392,8 +395,7 @@ class CaptureTask:
         """The clipped action; in residual mode zero in a phase outside ``residual_phases`` and
         throughout an episode whose target spins slower than ``residual_min_spin_rate_rad_s``."""
         a = np.minimum(np.maximum(action, -1.0), 1.0)  # np.clip's ufuncs, without its overhead
-        if self.options.action_mode == "residual" and not (
-                self.residual_on and (self.residual_phase_mask >> int(self.mission.phase)) & 1):
+        if self.options.action_mode == "residual" and not (self.residual_phases >> int(self.mission.phase)) & 1:
             return np.zeros_like(a)
         return a
 
