@@ -121,6 +121,37 @@ def test_compiled_plan_equals_the_reference_plan():
             np.testing.assert_allclose(a, b, rtol=0, atol=STATE_TOLERANCE)
 
 
+#: how far v1's looser integration tolerances (``standoff_mission.IK_RTOL``, ``IK_ATOL``) may move the
+#: knots from v0's [rad, m]: the Newton polish holds the hand at the knots to KNOT_TOLERANCE_M either
+#: way; the redundant drift between knots is integrated to rtol 1e-6 over s in [0, 1] (~1e-6 of its
+#: scale ~1 rad): its bound, measured at ~1e-10 on the round's chords
+LOOSE_STATE_TOLERANCE = 1e-6
+
+
+def test_v1_tolerances_move_the_knots_within_their_integration_accuracy():
+    """``rtol`` / ``atol`` (v1's plans and arm chains): the acceptance move of three_link planned at
+    ``IK_RTOL``, ``IK_ATOL`` on both backends hits the same knots to KNOT_TOLERANCE_M, stays within
+    LOOSE_STATE_TOLERANCE of the default plan, and the two backends agree; bad tolerances are refused."""
+    from flexcapture_env.standoff_mission import IK_ATOL, IK_RTOL
+
+    robot = robot_for("three_link")
+    q0, _ = robot.zero_state()
+    target = robot.end_effector(q0)[:2] + np.array([-0.3, 0.0])
+    ref = plan_capture_trajectory(robot, q0, target, 3.0, backend="compiled")
+    loose = {backend: plan_capture_trajectory(robot, q0, target, 3.0, backend=backend, rtol=IK_RTOL, atol=IK_ATOL)
+             for backend in ("reference", "compiled")}
+    for plan in loose.values():
+        np.testing.assert_allclose(plan.knot_joint_angles, ref.knot_joint_angles, rtol=0, atol=LOOSE_STATE_TOLERANCE)
+        np.testing.assert_allclose(plan.knot_end_effector[:, :2], ref.knot_end_effector[:, :2], rtol=0,
+                                   atol=KNOT_TOLERANCE_M)
+    np.testing.assert_allclose(loose["compiled"].knot_joint_angles, loose["reference"].knot_joint_angles, rtol=0,
+                               atol=LOOSE_STATE_TOLERANCE)
+    path = CartesianTrigSpline(robot.end_effector(q0)[:2], target, float(robot.end_effector(q0)[2]), 1.0)
+    for bad in ({"rtol": 0.0}, {"rtol": 1.0}, {"atol": -1e-9}):
+        with pytest.raises(ValueError, match="rtol must be in"):
+            solve_ik_along_path(robot, q0, path, [0.0, 1.0], **bad)
+
+
 def test_the_paper_2link_singular_line_is_refused_alike():
     """The line whose generalized Jacobian turns singular 11 mm down (tests/test_planning.py):
     the compiled path raises the reference path's ValueError, word for word."""

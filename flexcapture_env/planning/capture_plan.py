@@ -33,8 +33,10 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from flexcapture_env.planning.inverse_kinematics import (
+    ATOL,
     IK_MODES,
     MODES,
+    RTOL,
     predict_base_motion,
     rigid_configuration,
     solve_ik_along_path,
@@ -144,6 +146,8 @@ def plan_capture_trajectory(
     n_knots: int = DEFAULT_KNOTS,
     mode: str = "reactionless",
     backend: str = "reference",
+    rtol: float = RTOL,
+    atol: float = ATOL,
 ) -> CapturePlan:
     """Plan the approach from configuration q0 (at rest, zero momentum) to the capture point.
 
@@ -156,6 +160,8 @@ def plan_capture_trajectory(
         base rotates); see ``inverse_kinematics``.
     :param backend: how the knots' IK is integrated: ``"reference"`` (scipy, default) or
         ``"compiled"`` (one numba call, for re-planning); ``inverse_kinematics.solve_ik_along_path``.
+    :param rtol: relative, ``atol`` absolute tolerance of the knots' integration
+        (``solve_ik_along_path``; the defaults are v0's).
     :raises ValueError: target out of reach, bad shapes; ``NotRedundantError`` (a ValueError)
         for ``"reactionless"`` with fewer than 3 joints.
     """
@@ -163,7 +169,7 @@ def plan_capture_trajectory(
         raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
     q_rigid, path, n_knots = _check_request(robot, q0, target_xy, duration_s, n_knots)
     knot_s, knot_t = _knots(n_knots, path.duration_s)
-    ik = solve_ik_along_path(robot, q_rigid, path, knot_s, mode=mode, backend=backend)
+    ik = solve_ik_along_path(robot, q_rigid, path, knot_s, mode=mode, backend=backend, rtol=rtol, atol=atol)
     spline = JointSpline(knot_s, ik.joint_angles, path.duration_s, end_slopes=(ik.joint_slopes[0], ik.joint_slopes[-1]))
     return CapturePlan(
         mode, path, knot_s, knot_t, ik.joint_angles, ik.base_poses, ik.end_effector, spline, _joint_indices(robot)

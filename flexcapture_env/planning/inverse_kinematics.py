@@ -210,9 +210,10 @@ class _Task:
         raise ValueError(f"inverse kinematics did not converge at s = {s:.4f}: task error {e_all:.3g}")
 
 
-def _integrate(f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, s0: float, s1: float) -> np.ndarray:
+def _integrate(f: Callable[[np.ndarray, float], np.ndarray], x: np.ndarray, s0: float, s1: float,
+               rtol: float = RTOL, atol: float = ATOL) -> np.ndarray:
     """x(s1) from dx/ds = f(x, s), x(s0) = x: adaptive DOP853 (steps shrink where the rates grow)."""
-    sol = solve_ivp(lambda s, y: f(y, s), (s0, s1), x, method="DOP853", rtol=RTOL, atol=ATOL)
+    sol = solve_ivp(lambda s, y: f(y, s), (s0, s1), x, method="DOP853", rtol=rtol, atol=atol)
     if not sol.success:
         raise ValueError(f"zero-momentum kinematics integration failed between s = {s0:.4f} and {s1:.4f}: "
                          f"{sol.message}")
@@ -238,6 +239,8 @@ def solve_ik_along_path(
     mode: str = "reactionless",
     tol: float = 1e-10,
     backend: str = "reference",
+    rtol: float = RTOL,
+    atol: float = ATOL,
 ) -> FreeFloatingIK:
     """Joint angles and base poses at the knots of ``path`` under zero momentum (module docstring).
 
@@ -248,10 +251,15 @@ def solve_ik_along_path(
     :param tol: hand position (and angle) tolerance of the knot polish [m, rad].
     :param backend: ``"reference"`` (scipy, default) or ``"compiled"`` (one numba call, needs the
         robot's numba backend); see the module docstring.
+    :param rtol: relative, ``atol`` absolute tolerance of the integration between knots [rad, m]
+        (``RTOL``, ``ATOL``: a plan's; the knots' polish to ``tol`` holds the hand whatever they are,
+        so looser ones move only the path's redundant drift - for a check, not a plan).
     :raises ValueError: out of reach / singular along the path, bad input.
     """
     if backend not in BACKENDS:
         raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+    if not (0.0 < rtol < 1.0 and atol > 0.0):
+        raise ValueError(f"rtol must be in (0, 1) and atol > 0, got rtol={rtol!r}, atol={atol!r}")
     q0 = robot._q(q0)
     knot_s = _check_knots(knot_s)
     task = _Task(robot, path, mode)
@@ -261,10 +269,10 @@ def solve_ik_along_path(
         raise ValueError(f"path must start at the hand position of q0 (rigid); it is {start_error:.3g} m away")
     x = np.concatenate([q_start[robot.base_slice], q_start[robot.joint_slice]])
     if backend == "compiled":
-        return _solve_compiled(task, x, knot_s, tol)
+        return _solve_compiled(task, x, knot_s, tol, rtol, atol)
     states, errors = [x], [0.0]
     for s_a, s_b in zip(knot_s[:-1], knot_s[1:]):
-        x = _integrate(task.rates, x, s_a, s_b)
+        x = _integrate(task.rates, x, s_a, s_b, rtol, atol)
         x, err = task.polish(x, s_b, tol)
         states.append(x)
         errors.append(err)
@@ -274,7 +282,8 @@ def solve_ik_along_path(
     return FreeFloatingIK(mode, knot_s, states[:, 3:], slopes, states[:, :3], poses, np.array(errors))
 
 
-def _solve_compiled(task: _Task, x0: np.ndarray, knot_s: np.ndarray, tol: float) -> FreeFloatingIK:
+def _solve_compiled(task: _Task, x0: np.ndarray, knot_s: np.ndarray, tol: float, rtol: float = RTOL,
+                    atol: float = ATOL) -> FreeFloatingIK:
     """``solve_ik_along_path`` by ``_ik_kernel.ik_along_path``; its statuses raise the reference's errors."""
     robot = task.robot
     if not task.compiled:
@@ -286,7 +295,7 @@ def _solve_compiled(task: _Task, x0: np.ndarray, knot_s: np.ndarray, tol: float)
     status = _ik_kernel.ik_along_path(
         robot.fpar, robot.ipar, robot._hand_angle_row, x0, task._start, task._feed, knot_s,
         _ik_kernel.MODE_CODES[task.mode], task.hold_angle, float(task.path.angle_rad), ERROR_GAIN, MAX_CONDITION,
-        RTOL, ATOL, float(tol), NEWTON_MAX_ITER, states, slopes, poses, errors, info)
+        float(rtol), float(atol), float(tol), NEWTON_MAX_ITER, states, slopes, poses, errors, info)
     s, value = float(info[0]), float(info[1])
     if status == _ik_kernel.STATUS_SINGULAR:
         task._check_condition(value, s)  # raises the reference path's message
