@@ -12,7 +12,9 @@ Known answers used:
 * at a configuration where the base row lies in the span of the hand rows (found by root
   search on the base row's component along the hand's null space, computed here from
   ``ReducedDynamics`` independently of the law) the fallback gives the law without the mode;
-* mode off: the compiled law's bits at a seeded state as commit 237a04b (before the mode) gave them.
+* mode off: the compiled law's bits at a seeded state as commit 237a04b (before the mode) gave them;
+* the saturation blend (``capture.saturation_blend``): on the segment between its two torques,
+  within the limits, the binding joint at its limit, and its compiled twin bit for bit.
 """
 from __future__ import annotations
 
@@ -29,6 +31,7 @@ from flexcapture_env.control.capture import (
     REACTIONLESS_CONDITION,
     SINGULAR_CONDITION,
     SingularConfigurationError,
+    saturation_blend,
 )
 
 #: Base attitude gains of the tests [1/s^2], [1/s] (critically damped at 1 rad/s).
@@ -318,3 +321,32 @@ def test_from_config_and_hold_attitude() -> None:
     with pytest.raises(ValueError, match="free base attitude"):
         CaptureController(robot, controller.reference, 1.0, 1.0, 1.0, frozen=[2], attitude_kp_1_s2=1.0,
                           attitude_kd_1_s=1.0)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_saturation_blend_is_the_furthest_point_within_the_limits(seed: int) -> None:
+    """From a torque within the limits towards one beyond them: the result lies on the segment,
+    within every limit, at one joint's limit (the binding one), and equals the compiled twin."""
+    rng = np.random.default_rng(seed)
+    limit = np.array([10.0, 10.0, 5.0])
+    within = rng.uniform(-0.9, 0.9, 3) * limit
+    wanted = within + rng.normal(0.0, 1.0, 3) * limit
+    wanted[seed % 3] = np.copysign(1.5, wanted[seed % 3]) * limit[seed % 3]  # at least one beyond
+    tau = saturation_blend(within, wanted, limit)
+    assert np.all(np.abs(tau) <= limit)
+    alpha = (tau - within) @ (wanted - within) / ((wanted - within) @ (wanted - within))
+    np.testing.assert_allclose(tau, within + alpha * (wanted - within), rtol=0.0, atol=1e-12)
+    assert 0.0 <= alpha < 1.0
+    assert np.isclose(np.max(np.abs(tau) / limit), 1.0, rtol=0.0, atol=1e-12)
+    compiled = np.empty(3)
+    laws.saturation_blend(within, wanted, limit, compiled)
+    np.testing.assert_array_equal(compiled, tau)
+
+
+def test_saturation_blend_keeps_a_torque_within_and_clips_what_is_already_saturated() -> None:
+    limit = np.array([10.0, 10.0, 5.0])
+    wanted = np.array([9.0, -9.5, 4.0])
+    np.testing.assert_array_equal(saturation_blend(np.zeros(3), wanted, limit), wanted)
+    # joint 3 beyond its limit in both: clipped, and it does not constrain the others
+    tau = saturation_blend(np.array([1.0, 1.0, 7.0]), np.array([12.0, 1.0, 8.0]), limit)
+    np.testing.assert_allclose(tau, [10.0, 1.0, 5.0], rtol=0.0, atol=1e-12)

@@ -15,7 +15,9 @@ one compiled call (``tests/test_batched_core.py`` holds each equal to its readab
   (``attitude_kp_1_s2``/``attitude_kd_1_s`` given): the same hand rows, the redundancy holding the
   base attitude (the square hand-and-base task, damped least squares where it degenerates);
 * :func:`stabilise_torque` - ``StabilizationController.torque`` (phase STABILISE): the hold
-  u = K_p (theta_hold - y) - K_d w through law (*), minus c_v (theta_dot - w).
+  u = K_p (theta_hold - y) - K_d w through law (*), minus c_v (theta_dot - w);
+* :func:`saturation_blend` - ``capture.saturation_blend``: a saturated reactionless torque scaled
+  back towards v0's law as far as the joint limits need (``standoff_mission``).
 
 Every torque is clipped to the actuator limit as ``TorqueLimit`` does. Each returns a status:
 ``OK``, ``SINGULAR_BASE`` (M_bb or Mt_jj singular: the readable path raises
@@ -49,6 +51,21 @@ _ROWS = 2
 def _clip(tau, limit):
     for a in range(tau.shape[0]):
         tau[a] = min(max(tau[a], -limit[a]), limit[a])
+
+
+@njit(cache=True)
+def saturation_blend(tau_within, tau_wanted, limit, tau):
+    """``capture.saturation_blend`` into ``tau`` [N m]: tau_within + alpha (tau_wanted - tau_within),
+    alpha in [0, 1] the largest keeping the joints tau_within keeps within their limits, clipped."""
+    alpha = 1.0
+    for a in range(tau.shape[0]):
+        f = tau_within[a]
+        w = tau_wanted[a]
+        if abs(f) <= limit[a] < abs(w):
+            alpha = min(alpha, (np.copysign(limit[a], w) - f) / (w - f))
+    for a in range(tau.shape[0]):
+        tau[a] = tau_within[a] + alpha * (tau_wanted[a] - tau_within[a])
+    _clip(tau, limit)
 
 
 @njit(cache=True)

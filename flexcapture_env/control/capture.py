@@ -404,11 +404,37 @@ class CaptureController:
     def torque(self, t: float, q, qd, f_ee=None) -> np.ndarray:
         """tau realising w_dot = a_j with the hand reaction compensated (eq. 18 corrected),
         clipped [N m]."""
+        return self.limit(self.unclipped_torque(t, q, qd, f_ee))
+
+    def unclipped_torque(self, t: float, q, qd, f_ee=None) -> np.ndarray:
+        """:meth:`torque` before the actuator limit [N m] (for :func:`saturation_blend`)."""
         f_ee = as_wrench(f_ee)
         state = self.rigid_equivalent.evaluate(q, qd)
         a_j = self._joint_acceleration(t, state, f_ee)
         J_actual = None if f_ee is None else self.model.end_effector_jacobian(state.q)
-        return self.limit(state.torque(a_j, J_actual, f_ee))
+        return state.torque(a_j, J_actual, f_ee)
+
+
+def saturation_blend(tau_within, tau_wanted, limit_Nm) -> np.ndarray:
+    """The torque nearest ``tau_wanted`` on the segment from ``tau_within`` that no joint's limit
+    cuts, clipped [N m]: tau_within + alpha (tau_wanted - tau_within) with alpha in [0, 1] the
+    largest for which every joint that ``tau_within`` keeps within its limit stays within it
+    (a joint that ``tau_within`` already saturates is clipped, whatever alpha).
+
+    Two laws with the same hand task and different null-space motions (the reactionless chase
+    and v0's null damping, ``standoff_mission``) map their joint accelerations to torques by the
+    same affine map, so the blend is the law with the null-space motion scaled back by alpha: the
+    hand's command is met in full, the base row as far as the actuators allow.
+    ``_laws_kernel.saturation_blend`` is its compiled twin.
+    """
+    tau_within = np.asarray(tau_within, dtype=float)
+    tau_wanted = np.asarray(tau_wanted, dtype=float)
+    limit = np.asarray(limit_Nm, dtype=float)
+    alpha = 1.0
+    for f, w, lim in zip(tau_within, tau_wanted, limit):
+        if abs(f) <= lim < abs(w):
+            alpha = min(alpha, (np.copysign(lim, w) - f) / (w - f))
+    return np.minimum(np.maximum(tau_within + alpha * (tau_wanted - tau_within), -limit), limit)
 
 
 def sampled_rate_gain_limit(model: FlexibleSpaceRobot, q, dt: float) -> np.ndarray:
