@@ -3,8 +3,8 @@
 ``mission.CaptureMission`` (the v0 baseline) gives up - ``ValueError`` before the mission starts,
 and the env redraws the target - where no straight matched approach keeps clear of a spinning
 target within one turn, lets the base turn while the hand chases the handle, and ends 2 s after
-the grasp with the stack still carrying the target's momentum. This mission keeps v0's phases
-and controllers and changes three things:
+the grasp with the stack still carrying the target's momentum. This mission keeps v0's phases,
+planner and hand impedance and changes these things:
 
 * **never give up** (``planning.standoff``): a handle faster than the grasp closes at is met from
   the *standoff circle* outside the body's swept disc - the approach line to a point of it, the hand
@@ -18,12 +18,27 @@ and controllers and changes three things:
   last re-plan, the hold reference, the meeting time and the match are re-planned on it (until the
   match starts). A re-plan reads the tracker and the plan only, never the simulated state, so the
   compiled core makes it at the same instants with the same numbers (``envs.batched``).
-* **a reactionless chase**: the capture impedance in phases round, hold and match spends the
-  arm's redundancy on the base attitude (``control.capture``, ``attitude_kp_1_s2``), held at its
-  value at the start of the episode. Where that torque saturates a joint (the fast match of a
-  spin of 80 deg/s asks ~12 N m of joint 2, whose limit is 10), the hand comes first: that period
-  takes v0's law (the redundancy damping the self-motion) about the same reference - without it
-  the + spins at 80 deg/s lost the handle (2 of 20 captured, the rest struck the body).
+* **a reactionless hand from the start**: v0 tracks the planned joints by computed torque in the
+  approach, so the base follows the plant's momentum, not the model's - the plan is reactionless
+  for the controller's model, and the id's model error (tip masses +-5 %, link stiffness +-10 %)
+  turned the base 0.35-0.57 mrad by the end of the approach at 0 deg/s (seeds 0..2). Here the hand
+  follows the planned hand path by the capture impedance from t = 0 (``approach``), and in every
+  phase before the grasp (approach, round, hold, match, and the intercept of a slow handle) the
+  arm's redundancy holds the base attitude at its value at the start of the episode
+  (``control.capture``, ``attitude_kp_1_s2``: the feedback the joint tracking lacks); the plan's
+  joint path is the one this law follows (the reactionless IK holds the same hand path and
+  attitude), so the planner's clearance checks stand. The same seeds: 0.001-0.002 mrad before the
+  grasp. Where that torque saturates a joint (the fast match of a
+  spin of 80 deg/s asks ~12 N m of joint 2, whose limit is 10), the hand comes first: that period's
+  torque is scaled back from the reactionless one towards v0's law (the redundancy damping the
+  self-motion) about the same reference, as far as the limits need (``control.capture.
+  saturation_blend``: both laws meet the same hand command, so the blend meets it in full and the
+  base row as far as the actuators allow). Clipping instead lost the handle at + 80 deg/s (2 of 20
+  captured, the rest struck the body); v0's law in full for the period kept it, with the base
+  turning 14.9 mrad before the grasp (median at + 80 deg/s, 40 seeds) where the blend turns it 6.5
+  (20 seeds).
+* **a gentler end of the match**: the co-rotating approach ends ``MATCH_GAP_M`` (2 mm) from the
+  handle instead of v0's 1 mm, and creeps the last millimetre.
 
 * **phase 5 brings the stack to rest** (a config with ``wheels:``): from the grasp the joints are
   held and their links damped as in v0 (``StabilizationController``) while the base's reaction
@@ -39,12 +54,15 @@ and controllers and changes three things:
 """
 from __future__ import annotations
 
+import dataclasses
+import functools
 import math
 
 import numpy as np
 
 from flexcapture_env.config import Config
 from flexcapture_env.control import CaptureController
+from flexcapture_env.control.capture import saturation_blend
 from flexcapture_env.control.attitude import WheelSettings, wheel_torque
 from flexcapture_env.mission import (
     CLEARANCE_STEP_S,
@@ -84,6 +102,14 @@ REPLAN_LEAD_S = 0.02
 #: estimate improves from phase 1's 0.017 deg/s (``TUMBLING_TRACKING_NOISE``), which over a wait of
 #: one turn at 2 deg/s (180 s) moves the meeting by 0.017 / 2 x 180 = 1.5 s
 REPLAN_SLACK_S = 3.0
+#: the match ends with the gripper this far from the handle [m] (v0: ``mission.match_gap_m``, 1 mm):
+#: 1 mm outside the margin within which the world checks the grasp every physics step
+#: (``sim._contact_kernel.CONTACT_MARGIN_M``), so that the last millimetre is crept at
+#: ``match_creep_m_s`` (0.2 s, the blend's length) instead of met at the end of the co-rotating
+#: Hermite, where 2-7 mm of tracking error at 0.05-0.2 m/s made the hand strike the handle and
+#: rebound (v1's + spins at 50-80 deg/s). Chosen on seeds 0..19 at 55, 80 and 85 deg/s, each sign:
+#: 1, 2, 2.5, 3 and 4 mm captured 86, 99, -, 96 and 83 of 120 (2.5 mm: 65 of 80 at 55 and 85)
+MATCH_GAP_M = 0.002
 #: the reactionless chase's base-attitude loop (``CaptureController``'s attitude row), [1/s^2], [1/s]:
 #: the impedance's own bandwidth (K / D = 4 1/s^2, C / D = 4 1/s for three_link), so the base row is
 #: as stiff as the hand's
@@ -104,6 +130,14 @@ DETUMBLE_METRIC_KEYS = ("time_to_rest_s", "max_base_attitude_after_grasp_rad", "
                         "peak_detumble_joint_torque_Nm", "wheel_momentum_Nms")
 
 
+def not_at_rest_message(base_rate_rad_s: float, joint_rate_rad_s: float, strain_energy_J: float) -> str:  # noqa: N803
+    """The ``not_stabilised`` failure's words for phase 5 with the wheel (the readable mission's and
+    the compiled core's, ``envs.batched``), from the state at the time limit."""
+    return (f"not at rest {DETUMBLE_TIME_LIMIT_S:g} s after the grasp: base rate {abs(base_rate_rad_s):.3g} rad/s, "
+            f"joint rate {joint_rate_rad_s:.3g} rad/s, strain energy {strain_energy_J:.3g} J (limits "
+            f"{REST_BASE_RATE_RAD_S:g}, {REST_JOINT_RATE_RAD_S:g}, {REST_STRAIN_ENERGY_J:g})")
+
+
 def locked_inertia_kgm2(M: np.ndarray) -> float:
     """The rotational inertia about the centre of mass of the robot with its joints and links locked
     [kg m^2], from the mass matrix M at the state: the base block's Schur complement
@@ -119,6 +153,12 @@ def locked_inertia_kgm2(M: np.ndarray) -> float:
 #: the round's arm: each step of the chain is one straight chord of the grid (3.5 cm at r_s = 0.4 m,
 #: 0.4 mm from the arc), its ends the IK's only knots
 _CHORD_KNOTS = np.array([0.0, 1.0])
+#: the IK's integration tolerances of v1's plans and arm chains (``solve_ik_along_path`` rtol [-],
+#: atol [rad, m]; v0's are 1e-10, 1e-12): the knots' Newton polish holds the hand to 1e-10 m whatever
+#: they are, and they move only the redundant drift between knots - over 955 chords of 150 resets the
+#: knots' joints moved at most 1.0e-10 rad from v0's tolerances', for 2.6x less wall time
+IK_RTOL = 1e-6
+IK_ATOL = 1e-9
 
 
 def _chord_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
@@ -158,6 +198,8 @@ class StandoffMission(CaptureMission):
         self.tracker = tracker
         self._torque_limit = np.asarray(config.control.torque_limit_Nm, dtype=float)
         self.hold: HoldReference | None = None
+        self.approach: CaptureController | None = None  # v1's approach law (``_reactionless_laws``)
+        self._plain: dict = {}
         self.replans = 0
         self._next_check = REPLAN_CHECK_S
         self._last_replan = 0.0
@@ -183,6 +225,7 @@ class StandoffMission(CaptureMission):
         if not matched:
             try:
                 super()._plan_and_build(q0)
+                self._reactionless_laws(q0)
                 return
             except ValueError as err:
                 if self.aimed.velocity[2] == 0.0 or not self._can_match():
@@ -192,6 +235,24 @@ class StandoffMission(CaptureMission):
             self._plan_standoff(q0)
         except ValueError as err:
             self._no_plan(str(err))
+            return
+        self._reactionless_laws(q0)
+
+    def _reactionless_laws(self, q0: np.ndarray) -> None:
+        """v1's laws (module docstring): the approach and the capture by the hand impedance about the
+        plan's hand path and the capture's reference, the redundancy holding the base attitude at
+        q0's (``attitude_kp_1_s2``); v0's laws where the capture runs computed torque."""
+        self.approach = None
+        self._plain = {}  # v0's law about each one's reference, built where a period first saturates
+        reference = self.reference if self.hold is not None else self.capture.reference
+        if self.settings.capture_controller != "impedance":
+            self.capture = CaptureController.from_config(self.config, reference, model=self.model)
+            return
+        hold = float(q0[2])
+        self.approach = CaptureController.from_config(self.config, self.plan.cartesian_reference, model=self.model,
+                                                      attitude_hold_rad=hold, **self._chase_gains())
+        self.capture = CaptureController.from_config(self.config, reference, model=self.model,
+                                                     attitude_hold_rad=hold, **self._chase_gains())
 
     def _can_match(self) -> bool:
         s = self.settings
@@ -210,23 +271,29 @@ class StandoffMission(CaptureMission):
         q_rigid = rigid_configuration(model, q0[model.base_slice], q0[model.joint_slice])
         hand0 = model.end_effector(q_rigid)[:2]
         shoulder = model.point_on_link(q_rigid, 0, 0.0)
-        probe = HandleMatch.for_arrival(aimed, 0.0, s, self.config.contact.gripper_radius_m)
+        probe = HandleMatch.for_arrival(aimed, 0.0, self._match_settings, self.config.contact.gripper_radius_m)
         turn = probe.duration_s * abs(float(aimed.velocity[2]))
         check_end = probe.duration_s + probe.blend_s + self.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S
         candidates = standoff_candidates(geometry, aimed.pose, aimed.velocity, hand0, shoulder, turn, check_end)
         first: ValueError | None = None
         tried = 0
+        entries: dict = {}  # the entry's plan (None: refused) by entry point: candidates share entries
         for c in candidates:
             tried += 1
-            entry = aimed.pose[:2] + c.t_entry_s * aimed.velocity[:2] + geometry.standoff_radius_m * \
-                np.array([math.cos(c.phi_entry), math.sin(c.phi_entry)])
-            try:
-                plan = plan_capture_trajectory(model, q0, entry, c.t_entry_s, mode=s.plan_mode,
-                                               backend=self.planner_backend)
-            except ValueError as err:  # the entry out of reach of the IK: the next meeting angle
-                first = first or err
-                continue
-            if not self._line_clear(hand0, entry, c.t_entry_s):
+            key = (c.phi_entry, c.t_entry_s)
+            if key not in entries:
+                entry = aimed.pose[:2] + c.t_entry_s * aimed.velocity[:2] + geometry.standoff_radius_m * \
+                    np.array([math.cos(c.phi_entry), math.sin(c.phi_entry)])
+                entries[key] = None
+                if self._line_clear(hand0, entry, c.t_entry_s):
+                    try:
+                        entries[key] = plan_capture_trajectory(model, q0, entry, c.t_entry_s, mode=s.plan_mode,
+                                                               backend=self.planner_backend, rtol=IK_RTOL,
+                                                               atol=IK_ATOL)
+                    except ValueError as err:  # the entry out of reach of the IK: the next meeting angle
+                        first = first or err
+            plan = entries[key]
+            if plan is None:
                 continue
             elbow = self._round_clear(plan, c, geometry)
             if elbow is None:
@@ -244,12 +311,25 @@ class StandoffMission(CaptureMission):
         self.capture_point = self.hold.evaluate(self.match.start_s)[0]
         self.tracking = self._tracking_controller()
         self.reference = ChaseReference(self.hold, self.match)
-        self.capture = CaptureController.from_config(self.config, self.reference, model=self.model,
-                                                     attitude_hold_rad=float(q0[2]), **self._chase_gains())
-        #: v0's law about the same reference: the period's torque where the reactionless one saturates
-        self.capture_plain = CaptureController.from_config(self.config, self.reference, model=self.model)
+        self.capture = None  # ``_reactionless_laws``
         self.stabilise = None
         self.phase = Phase.APPROACH
+
+    def _reactionless_torque(self, name: str) -> np.ndarray:
+        """The torque of the reactionless law ``name`` (``"approach"`` or ``"capture"``) this period
+        [N m]; where it saturates a joint, scaled back towards v0's law about the same reference
+        (``saturation_blend``)."""
+        law = getattr(self, name)
+        w = self.world
+        f_ee = self.measured_force()
+        tau = law.unclipped_torque(w.t, w.q, w.qd, f_ee=f_ee)
+        if np.any(np.abs(tau) >= self._torque_limit):
+            plain = self._plain.get(name)
+            if plain is None:
+                plain = self._plain[name] = CaptureController.from_config(self.config, law.reference,
+                                                                             model=self.model)
+            tau = saturation_blend(plain.unclipped_torque(w.t, w.q, w.qd, f_ee=f_ee), tau, self._torque_limit)
+        return tau
 
     def _tracking_controller(self):
         from flexcapture_env.control import ComputedTorqueController
@@ -259,9 +339,14 @@ class StandoffMission(CaptureMission):
     def _chase_gains(self) -> dict:
         return {"attitude_kp_1_s2": CHASE_ATTITUDE_KP_1_S2, "attitude_kd_1_s": CHASE_ATTITUDE_KD_1_S}
 
+    @functools.cached_property
+    def _match_settings(self):
+        """The mission settings with v1's ``MATCH_GAP_M``."""
+        return dataclasses.replace(self.settings, match_gap_m=MATCH_GAP_M)
+
     def _match_at(self, aimed: TargetBody, arrival_s: float) -> HandleMatch:
         """The match of a hand that moves with the target's centre at ``arrival_s`` (the hold's drift)."""
-        return HandleMatch.for_arrival(aimed, arrival_s, self.settings, self.config.contact.gripper_radius_m,
+        return HandleMatch.for_arrival(aimed, arrival_s, self._match_settings, self.config.contact.gripper_radius_m,
                                        hand_velocity=(float(aimed.velocity[0]), float(aimed.velocity[1])))
 
     def _line_clear(self, hand0: np.ndarray, entry: np.ndarray, duration_s: float) -> bool:
@@ -298,7 +383,8 @@ class StandoffMission(CaptureMission):
             hand = self.model.end_effector(q_prev)
             try:
                 ik = solve_ik_along_path(self.model, q_prev, CartesianTrigSpline(hand[:2], point, hand[2], 1.0),
-                                         _CHORD_KNOTS, mode=self.settings.plan_mode, backend=self.planner_backend)
+                                         _CHORD_KNOTS, mode=self.settings.plan_mode, backend=self.planner_backend,
+                                         rtol=IK_RTOL, atol=IK_ATOL)
             except ValueError:
                 chain.append((q_prev, None))
                 break
@@ -312,8 +398,10 @@ class StandoffMission(CaptureMission):
         """The elbow of the arm at q, or None where its last link comes within ``LINK_KEEP_M`` of the
         swept disc about the predicted centre at t."""
         model = self.model
-        hand = model.end_effector(q)[:2]
-        elbow = model.point_on_link(q, model.n_joints - 1, 0.0)
+        pose = model.end_effector(q)
+        hand = pose[:2]
+        # q is rigid (the IK's): the last link is straight along the hand angle from the elbow
+        elbow = hand - float(model.params.length_m[-1]) * np.array([math.cos(pose[2]), math.sin(pose[2])])
         centre = self.aimed.pose[:2] + t * self.aimed.velocity[:2]
         keep = geometry.body_half_diagonal_m + LINK_KEEP_M
         return elbow if _chord_distance(hand, elbow, centre) >= keep else None
@@ -417,12 +505,12 @@ class StandoffMission(CaptureMission):
 
     def baseline_torque(self) -> np.ndarray:
         """v0's joint torques; in phase 5 with a wheel also the wheel's (``wheel_tau``) for the period."""
-        tau = super().baseline_torque()
-        if self.phase == Phase.CAPTURE and self.hold is not None and self.capture.reactionless and \
-                self.settings.capture_controller == "impedance" and np.any(np.abs(tau) >= self._torque_limit):
-            # the base-attitude row asks more than a joint has: the hand first (v0's law this period)
-            w = self.world
-            tau = self.capture_plain.torque(w.t, w.q, w.qd, f_ee=self.measured_force())
+        if self.phase == Phase.APPROACH and self.approach is not None:
+            tau = self._reactionless_torque("approach")
+        elif self.phase == Phase.CAPTURE and self.approach is not None:
+            tau = self._reactionless_torque("capture")
+        else:
+            tau = super().baseline_torque()
         self.wheel_tau = 0.0
         if self.phase == Phase.STABILISE and self.detumbles:
             w = self.world
@@ -454,10 +542,7 @@ class StandoffMission(CaptureMission):
             self.time_to_rest_s = self._rest_since - w.record.capture_time_s
             self.phase = Phase.DONE
         elif t >= w.record.capture_time_s + DETUMBLE_TIME_LIMIT_S - 1e-9:
-            self._fail(NOT_STABILISED, f"not at rest {DETUMBLE_TIME_LIMIT_S:g} s after the grasp: base rate "
-                                       f"{abs(float(w.qd[2])):.3g} rad/s, joint rate {joints:.3g} rad/s, strain "
-                                       f"energy {w.robot.strain_energy(w.q):.3g} J (limits {REST_BASE_RATE_RAD_S:g}, "
-                                       f"{REST_JOINT_RATE_RAD_S:g}, {REST_STRAIN_ENERGY_J:g})")
+            self._fail(NOT_STABILISED, not_at_rest_message(float(w.qd[2]), joints, w.robot.strain_energy(w.q)))
 
     def metrics(self) -> dict:
         out = super().metrics()

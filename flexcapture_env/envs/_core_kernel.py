@@ -86,8 +86,10 @@ M_HOLD = M_MATCH + N_MATCH
 (M_HOLD_ON, M_CHASE_ON, M_THETA_REF, M_CHASE_KP, M_CHASE_KD, M_ATT_BEFORE, M_CONDITIONING,
  # phase 5 with the reaction wheel (``standoff_mission.StandoffMission``)
  M_DETUMBLE_ON, M_WHEEL_TAU, M_WHEEL_HOLD, M_STACK_I, M_REST_SINCE, M_TIME_TO_REST, M_PEAK_WHEEL, M_PEAK_DET_TAU,
- M_ATT_AFTER) = range(M_HOLD + N_HOLD, M_HOLD + N_HOLD + 16)
-N_MISSION = M_HOLD + N_HOLD + 16
+ M_ATT_AFTER,
+ # v1's approach by the reactionless hand impedance about the planned hand path (``StandoffMission.approach``)
+ M_APPROACH_ON) = range(M_HOLD + N_HOLD, M_HOLD + N_HOLD + 17)
+N_MISSION = M_HOLD + N_HOLD + 17
 #: M_STATUS: how a divergence came about (the readable path's exception), 0 none
 STATUS_NONE, STATUS_SINGULAR_BASE, STATUS_SINGULAR_TASK = 0, 1, 2
 
@@ -138,7 +140,8 @@ def baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, 
     T = ms[M_PLAN_T]
     ms[M_WHEEL_TAU] = 0.0
     limit = gains[G_LIMIT]
-    tracking = phase == P_APPROACH or (phase == P_CAPTURE and settings[S_IMPEDANCE] == 0.0)
+    approach_impedance = phase == P_APPROACH and ms[M_APPROACH_ON] != 0.0
+    tracking = (phase == P_APPROACH and not approach_impedance) or (phase == P_CAPTURE and settings[S_IMPEDANCE] == 0.0)
     if tracking:
         th = np.empty(nj)
         v = np.empty(nj)
@@ -146,11 +149,15 @@ def baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, 
         joint_reference(t, T, breaks, coefficients, th, v, a)
         return laws.tracking_torque(model_fpar, ipar, q, qd, joints, base, flex, th, v, a, gains[G_KP], gains[G_KD],
                                     limit, tau)
-    if phase == P_CAPTURE:
+    if phase == P_CAPTURE or approach_impedance:
         x = np.empty(2)
         xv = np.empty(2)
         xa = np.empty(2)
-        if ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]:
+        if approach_impedance:  # the planned hand path (``CapturePlan.cartesian_reference``)
+            start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
+            disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
+            cartesian_reference(t, T, start, disp, x, xv, xa)
+        elif ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]:
             matched_reference(t, ms[M_MATCH:M_MATCH + N_MATCH], x, xv, xa)
         elif ms[M_HOLD_ON] != 0.0:
             hold_reference(t, ms[M_HOLD:M_HOLD + N_HOLD], x, xv, xa)
@@ -164,17 +171,30 @@ def baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, 
         stiffness = np.array([settings[S_CAP_STIFFNESS_X], settings[S_CAP_STIFFNESS_Y]])
         if ms[M_CHASE_ON] != 0.0:
             conditioning = ms[M_CONDITIONING:M_CONDITIONING + 1]
+            unlimited = np.full(nj, np.inf)
+            wanted = np.empty(nj)
             status = laws.reactionless_impedance_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, x,
                                                         xv, xa, force, inertia, damping, stiffness,
                                                         settings[S_NULL_DAMPING], settings[S_SINGULAR], _ATTITUDE,
                                                         ms[M_THETA_REF], ms[M_CHASE_KP], ms[M_CHASE_KD],
-                                                        REACTIONLESS_CONDITION, limit, tau, conditioning)
+                                                        REACTIONLESS_CONDITION, unlimited, wanted, conditioning)
+            if status != laws.OK:
+                return status
             saturated = False
             for j in range(nj):
-                saturated = saturated or abs(tau[j]) >= limit[j]
-            if status != laws.OK or not saturated:
+                saturated = saturated or abs(wanted[j]) >= limit[j]
+            if not saturated:
+                tau[:] = wanted
                 return status
-            # ``StandoffMission.baseline_torque``: a saturated reactionless torque gives way to v0's law
+            # ``StandoffMission.baseline_torque``: a saturated reactionless torque is scaled back
+            # towards v0's law as far as the limits need
+            within = np.empty(nj)
+            status = laws.impedance_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, x, xv, xa, force,
+                                           inertia, damping, stiffness, settings[S_NULL_DAMPING],
+                                           settings[S_SINGULAR], unlimited, within)
+            if status == laws.OK:
+                laws.saturation_blend(within, wanted, limit, tau)
+            return status
         return laws.impedance_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, x, xv, xa, force,
                                      inertia, damping, stiffness, settings[S_NULL_DAMPING], settings[S_SINGULAR],
                                      limit, tau)

@@ -37,6 +37,7 @@ from flexcapture_env.sim import _contact_kernel as ck
 from flexcapture_env.sim import _world_kernel as wk
 from flexcapture_env.sim.capture import capture_parameters, collision_message, contact_parameters
 from flexcapture_env.sim.stepper import INTEGRATORS
+from flexcapture_env.standoff_mission import not_at_rest_message
 
 
 class BatchedCapture:
@@ -191,6 +192,8 @@ class BatchedCapture:
             ms[core.M_CHASE_ON] = 1.0
             ms[core.M_THETA_REF] = m.capture.attitude_hold_rad
             ms[core.M_CHASE_KP], ms[core.M_CHASE_KD] = m.capture.attitude_gains
+        if getattr(m, "approach", None) is not None:  # v1's approach by the reactionless impedance
+            ms[core.M_APPROACH_ON] = 1.0
         self.replanning[i] = bool(getattr(m, "replans_at_all", False))
         if getattr(m, "detumbles", False):  # phase 5 with the reaction wheel
             ms[core.M_DETUMBLE_ON] = 1.0
@@ -296,6 +299,9 @@ class BatchedCapture:
             return collision_message(value, t)
         if code == wk.FAIL_TIMEOUT:
             return f"no grasp within {cfg.mission.capture_timeout_s:g} s of the planned arrival"
+        if code == wk.FAIL_NOT_STABILISED and self.ms[i, core.M_DETUMBLE_ON] != 0.0:  # v1's phase 5
+            q = self.q[i]
+            return not_at_rest_message(float(self.qd[i, 2]), value, self.tasks[i].mission.plant.strain_energy(q))
         if code == wk.FAIL_NOT_STABILISED:
             return (f"not stabilised: a joint still turns at {value:.3g} rad/s after "
                     f"{cfg.mission.stabilise_duration_s:g} s (limit {cfg.mission.stabilised_joint_rate_rad_s:g} "
