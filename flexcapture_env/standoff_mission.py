@@ -168,6 +168,13 @@ def _chord_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
     return float(np.hypot(*(a + s * d - p)))
 
 
+@functools.lru_cache(maxsize=8)
+def _with_match_gap(settings):
+    """``settings`` (a ``MissionConfig``) with v1's ``MATCH_GAP_M`` (built once per settings: a
+    config section's checks cost ~0.3 ms, every reset asks for it)."""
+    return dataclasses.replace(settings, match_gap_m=MATCH_GAP_M)
+
+
 class ChaseReference:
     """The capture phase's hand reference: the hold (round and wait) before the match, the match
     from its start; both replaced by a re-plan. Callable like a ``Reference``."""
@@ -339,10 +346,10 @@ class StandoffMission(CaptureMission):
     def _chase_gains(self) -> dict:
         return {"attitude_kp_1_s2": CHASE_ATTITUDE_KP_1_S2, "attitude_kd_1_s": CHASE_ATTITUDE_KD_1_S}
 
-    @functools.cached_property
+    @property
     def _match_settings(self):
         """The mission settings with v1's ``MATCH_GAP_M``."""
-        return dataclasses.replace(self.settings, match_gap_m=MATCH_GAP_M)
+        return _with_match_gap(self.settings)
 
     def _match_at(self, aimed: TargetBody, arrival_s: float) -> HandleMatch:
         """The match of a hand that moves with the target's centre at ``arrival_s`` (the hold's drift)."""

@@ -519,11 +519,32 @@ class CaptureTask:
         self.prev_peak = 0.0
         self.n_contact_records = 0
         self.tau_applied = np.zeros(self.n_joints)
-        self.tau_baseline = m.baseline_torque()
-        self.last_tau_baseline = self.tau_baseline
+        self._tau_baseline = None  # the baseline's torque at the start, evaluated when first read
+        self._last_tau_baseline = None
         self._hand_state()
         self.d0 = max(float(np.hypot(*(self.hand - m.capture_point))), 1e-9)
         self.d_prev = self.d0
+
+    @property
+    def tau_baseline(self) -> np.ndarray:
+        """The baseline's joint torques for the next period [N m] (after a reset: evaluated when
+        first read - the compiled core evaluates its own, ``envs.batched``, so its resets skip it)."""
+        if self._tau_baseline is None:
+            self._tau_baseline = self.mission.baseline_torque()
+        return self._tau_baseline
+
+    @tau_baseline.setter
+    def tau_baseline(self, value: np.ndarray) -> None:
+        self._tau_baseline = value
+
+    @property
+    def last_tau_baseline(self) -> np.ndarray:
+        """The baseline's torques of the period last applied [N m] (after a reset: ``tau_baseline``)."""
+        return self.tau_baseline if self._last_tau_baseline is None else self._last_tau_baseline
+
+    @last_tau_baseline.setter
+    def last_tau_baseline(self, value: np.ndarray) -> None:
+        self._last_tau_baseline = value
 
     def _hand_state(self) -> None:
         pose, _, velocity = self.mission.world.hand_state()
