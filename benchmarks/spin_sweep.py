@@ -474,7 +474,7 @@ def plot_by_sign(rows: list[dict], path: Path) -> None:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     n = of_sign(rows, "+")[0]["episodes"]
-    fig.suptitle(f"computed-torque baseline vs target spin, each sign ({rows[0]['env']}, seeds 0..{n - 1} per rate "
+    fig.suptitle(f"zero-residual baseline vs target spin, each sign ({rows[0]['env']}, seeds 0..{n - 1} per rate "
                  f"and sign, {_drift_words(rows[0])})")
     fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
