@@ -62,8 +62,8 @@ import numpy as np
 
 from flexcapture_env.config import Config
 from flexcapture_env.control import CaptureController
-from flexcapture_env.control.capture import saturation_blend
 from flexcapture_env.control.attitude import WheelSettings, wheel_torque
+from flexcapture_env.control.capture import saturation_blend
 from flexcapture_env.mission import (
     CLEARANCE_STEP_S,
     LINK_CLEARANCE_AFTER_S,
