@@ -238,8 +238,9 @@ class FlexCaptureEnv(gym.Env):
     * ``FlexCaptureTumbling-v1`` (2026-12-20, new; v0 unchanged): v0's task drawn from its law
       alone - ``mission_kind="standoff"`` (``standoff_mission``): nothing is redrawn, the baseline
       never gives up (the standoff circle outside the swept disc, the hand round it, a hold until
-      the stem comes round, re-plans on the running tracker's estimate), its chase keeps the base
-      attitude still (the reactionless capture law), and phase 5 brings the stack to rest with the
+      the stem comes round, re-plans on the running tracker's estimate), its hand follows the plan
+      by the capture impedance from t = 0 with the base attitude held (the reactionless capture
+      law; the match ends 2 mm from the handle), and phase 5 brings the stack to rest with the
       base's reaction wheel (``DONE`` only at rest: new ``info`` entries ``time_to_rest_s``,
       ``max_base_attitude_after_grasp_rad``, ``peak_wheel_momentum_Nms``,
       ``peak_detumble_joint_torque_Nm``, ``wheel_momentum_Nms``). Every id's ``info`` gains
