@@ -35,8 +35,8 @@ planner and hand impedance and changes these things:
   saturation_blend``: both laws meet the same hand command, so the blend meets it in full and the
   base row as far as the actuators allow). Clipping instead lost the handle at + 80 deg/s (2 of 20
   captured, the rest struck the body); v0's law in full for the period kept it, with the base
-  turning 14.9 mrad before the grasp (median at + 80 deg/s, 40 seeds) where the blend turns it 6.5
-  (20 seeds).
+  turning 14.9 mrad before the grasp (median at + 80 deg/s, 40 seeds, the first v1) where this
+  mission's turns it 6.1 (the blend, the 2 mm gap and the approach above together).
 * **a gentler end of the match**: the co-rotating approach ends ``MATCH_GAP_M`` (2 mm) from the
   handle instead of v0's 1 mm, and creeps the last millimetre.
 
