@@ -153,15 +153,12 @@ def baseline_torque(model_fpar, ipar, angle_row, q, qd, joints, base, flex, ms, 
         x = np.empty(2)
         xv = np.empty(2)
         xa = np.empty(2)
-        if approach_impedance:  # the planned hand path (``CapturePlan.cartesian_reference``)
-            start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
-            disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
-            cartesian_reference(t, T, start, disp, x, xv, xa)
-        elif ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]:
+        capture = phase == P_CAPTURE
+        if capture and ms[M_MATCH_ON] != 0.0 and t >= ms[M_MATCH]:
             matched_reference(t, ms[M_MATCH:M_MATCH + N_MATCH], x, xv, xa)
-        elif ms[M_HOLD_ON] != 0.0:
+        elif capture and ms[M_HOLD_ON] != 0.0:
             hold_reference(t, ms[M_HOLD:M_HOLD + N_HOLD], x, xv, xa)
-        else:
+        else:  # the planned hand path (``CapturePlan.cartesian_reference``): v0's capture, v1's approach
             start = np.array([ms[M_CART_X0], ms[M_CART_Y0]])
             disp = np.array([ms[M_CART_DX], ms[M_CART_DY]])
             cartesian_reference(t, T, start, disp, x, xv, xa)
