@@ -252,7 +252,9 @@ class StandoffMission(CaptureMission):
         self.approach = None
         self._plain = {}  # v0's law about each one's reference, built where a period first saturates
         reference = self.reference if self.hold is not None else self.capture.reference
-        if self.settings.capture_controller != "impedance":
+        if self.settings.capture_controller != "impedance":  # v0's laws: joint tracking, then computed torque
+            if self.tracking is None:
+                self.tracking = self._tracking_controller()
             self.capture = CaptureController.from_config(self.config, reference, model=self.model)
             return
         hold = float(q0[2])
@@ -316,9 +318,8 @@ class StandoffMission(CaptureMission):
             raise ValueError(f"no meeting point on the standoff circle ({tried} candidate angles; the "
                              f"first refused by the IK: {first})")
         self.capture_point = self.hold.evaluate(self.match.start_s)[0]
-        self.tracking = self._tracking_controller()
         self.reference = ChaseReference(self.hold, self.match)
-        self.capture = None  # ``_reactionless_laws``
+        self.tracking = self.capture = None  # ``_reactionless_laws``
         self.stabilise = None
         self.phase = Phase.APPROACH
 
