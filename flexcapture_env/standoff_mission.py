@@ -279,7 +279,7 @@ class StandoffMission(CaptureMission):
         geometry = StandoffGeometry.of(self.config, model)
         q_rigid = rigid_configuration(model, q0[model.base_slice], q0[model.joint_slice])
         hand0 = model.end_effector(q_rigid)[:2]
-        shoulder = model.point_on_link(q_rigid, 0, 0.0)
+        shoulder = model.joint1_position(q_rigid)
         probe = HandleMatch.for_arrival(aimed, 0.0, self._match_settings, self.config.contact.gripper_radius_m)
         turn = probe.duration_s * abs(float(aimed.velocity[2]))
         check_end = probe.duration_s + probe.blend_s + self.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S

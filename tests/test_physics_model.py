@@ -561,6 +561,20 @@ def test_end_effector_at_rigid_configuration():
             assert np.hypot(pt[0] - x, pt[1] - y) < 1e-12
 
 
+def test_joint1_position_is_the_first_link_root_on_the_deformed_arm():
+    """The shoulder by its closed form (base position + rotated mount) is ``point_on_link(q, 0, 0)``
+    bit for bit, deformed links included: the clamped root does not move with the link's nodes."""
+    for name in CONFIGS:
+        robot = robot_for(name)
+        rng = np.random.default_rng(5)
+        for _ in range(5):
+            q = rng.uniform(-0.05, 0.05, robot.n_dof)  # every flexible coordinate deflected
+            q[0:2] = rng.uniform(-3, 3, 2)
+            q[2] = rng.uniform(-math.pi, math.pi)
+            q[robot.joint_slice] = rng.uniform(-math.pi, math.pi, robot.n_links)
+            np.testing.assert_array_equal(robot.joint1_position(q), robot.point_on_link(q, 0, 0.0))
+
+
 # ============================================================================================
 # d. Conservation
 # ============================================================================================

@@ -327,6 +327,13 @@ def end_effector(par, q, qd=None):
     return pose, np.vstack([J, g]), np.vstack([J_dot, np.zeros(par.n_dof)])
 
 
+def joint1_position(par, q):
+    """(x, y) [m] of joint 1 (the shoulder, the root of link 0): the base position plus the
+    rotated mount - ``link_frames``' first origin, without walking the chain (the clamped root
+    does not move with the deformation, so this is ``point_on_link(par, q, 0, 0.0)``)."""
+    return q[:2].copy() + rotation(q[BASE_THETA]) @ par.joint1_mount_m
+
+
 def point_on_link(par, q, link, s):
     frame = link_frames(par, q, np.zeros_like(q))[link]
     r, _, _, _ = _point(par, frame, link, s, q, np.zeros_like(q))

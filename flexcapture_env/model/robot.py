@@ -265,6 +265,10 @@ class FlexibleSpaceRobot:
             raise ValueError(f"s must be in [0, {L}] m for link {link}, got {s}")
         return equations.point_on_link(self.params, self._q(q), link, float(s))
 
+    def joint1_position(self, q) -> np.ndarray:
+        """(x, y) [m] of joint 1, the shoulder: ``point_on_link(q, 0, 0.0)`` without the chain walk."""
+        return equations.joint1_position(self.params, self._q(q))
+
     def link_shape(self, q, link: int, n_points: int = 20) -> np.ndarray:
         """(n_points, 2) points along the deformed link, from its joint to its tip."""
         return np.array([self.point_on_link(q, link, s) for s in np.linspace(0, self.params.length_m[link], n_points)])

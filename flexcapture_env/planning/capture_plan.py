@@ -120,7 +120,7 @@ def _check_request(robot: FlexibleSpaceRobot, q0, target_xy, duration_s, n_knots
     if int(n_knots) != n_knots or n_knots < 2:
         raise ValueError(f"n_knots must be an integer >= 2, got {n_knots!r}")
     q_rigid = rigid_configuration(robot, q0[robot.base_slice], q0[robot.joint_slice])
-    shoulder = robot.point_on_link(q_rigid, 0, 0.0)
+    shoulder = robot.joint1_position(q_rigid)
     reach = float(np.sum(robot.params.length_m))
     distance = float(np.linalg.norm(target - shoulder))
     if distance >= reach:
