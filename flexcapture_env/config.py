@@ -18,7 +18,8 @@ dataclasses), so adding a section is: write a ``@dataclass(frozen=True)`` subcla
 :class:`Section` whose fields use :func:`param`, then add one field to :class:`Config`.
 
 Validation runs in ``__post_init__`` as well, so ``dataclasses.replace`` (used to build
-model-error variants) cannot produce an invalid configuration either.
+model-error variants) cannot produce an invalid configuration either; ``Section.replace`` does the
+same, checking the changed fields only.
 
 Every error is a :class:`ConfigError` whose message names the offending field by its dotted path
 and the source, e.g.::
@@ -384,6 +385,26 @@ class Section:
 
     def _check(self) -> None:
         """Cross-field checks and derived values; override in subclasses."""
+
+    def replace(self, **changes: Any):
+        """``dataclasses.replace(self, **changes)`` that checks the changed fields only (the others
+        were when this section was built) and then the cross-field checks: the same errors for a
+        bad value, ~5 us instead of ~50 (a model-error episode's reset builds six sections)."""
+        fields = {f.name: f for f in dataclasses.fields(self)}
+        hints = _type_hints(type(self))
+        new = copy.copy(self)
+        for name, value in changes.items():
+            field = fields.get(name)
+            if field is None or not field.init:
+                raise TypeError(f"{type(self).__name__}.replace() got an unexpected field {name!r}")
+            if not _spec(field).internal:
+                try:
+                    value = _coerce(value, hints[name], _spec(field))
+                except ConfigError as err:
+                    raise err.under(name) from None
+            object.__setattr__(new, name, value)
+        new._check()
+        return new
 
     @classmethod
     def valid_keys(cls, data: Mapping[str, Any]) -> tuple[str, ...]:

@@ -129,6 +129,28 @@ def test_replace_revalidates() -> None:
         dataclasses.replace(link, tip_mass_kg=-2.0)
 
 
+def test_section_replace_is_dataclasses_replace_checking_the_changed_fields() -> None:
+    """``Section.replace`` gives the section ``dataclasses.replace`` builds (equal, so equal hashes
+    for the caches keyed on configs), re-runs the cross-field checks, and refuses a bad changed
+    value with the same message."""
+    cfg = load_config("three_link")
+    link = cfg.robot.links[1]
+    changes = {"youngs_modulus_Pa": link.youngs_modulus_Pa * 1.07, "tip_mass_kg": link.tip_mass_kg * 0.96}
+    assert link.replace(**changes) == dataclasses.replace(link, **changes)
+    target = cfg.target.replace(mass_kg=cfg.target.mass_kg * 1.03)
+    assert cfg.replace(target=target) == dataclasses.replace(cfg, target=target)
+    assert hash(cfg.replace(target=target)) == hash(dataclasses.replace(cfg, target=target))
+    section = load_config("paper_2link").robot.links[0].cross_section
+    bigger = section.replace(diameter_m=0.02)  # the derived area follows (the cross-field step)
+    assert bigger.area_m2 == dataclasses.replace(section, diameter_m=0.02).area_m2 != section.area_m2
+    for bad, message in (({"tip_mass_kg": -2.0}, "tip_mass_kg = -2.0: must be >= 0"),
+                         ({"tip_mass_kg": float("nan")}, "tip_mass_kg = nan: must be finite")):
+        with pytest.raises(ConfigError, match=message):
+            link.replace(**bad)
+    with pytest.raises(TypeError, match="unexpected field 'tip_mass'"):
+        link.replace(tip_mass=1.0)
+
+
 def test_replace_of_geometry_recomputes_derived_section() -> None:
     section = load_config("paper_2link").robot.links[0].cross_section
     diameter_m = 0.02

@@ -173,20 +173,19 @@ def plant_robot_config(robot: RobotConfig, stiffness_scale: Sequence[float],
         raise ValueError(f"need {robot.n_links} stiffness and tip-mass scales, got {len(stiffness_scale)} and "
                          f"{len(tip_mass_scale)}")
     links = tuple(
-        dataclasses.replace(link, youngs_modulus_Pa=link.youngs_modulus_Pa * float(s),
-                            tip_mass_kg=link.tip_mass_kg * float(m))
+        link.replace(youngs_modulus_Pa=link.youngs_modulus_Pa * float(s), tip_mass_kg=link.tip_mass_kg * float(m))
         for link, s, m in zip(robot.links, stiffness_scale, tip_mass_scale)
     )
-    return dataclasses.replace(robot, links=links)
+    return robot.replace(links=links)
 
 
 def episode_config(config: Config, params: EpisodeParameters) -> Config:
     """The mission's config: the target's mass and inertia scaled."""
     if params.target_mass_scale == 1.0:
         return config
-    target = dataclasses.replace(config.target, mass_kg=config.target.mass_kg * params.target_mass_scale,
-                                 inertia_kgm2=config.target.inertia_kgm2 * params.target_mass_scale)
-    return dataclasses.replace(config, target=target)
+    target = config.target.replace(mass_kg=config.target.mass_kg * params.target_mass_scale,
+                                   inertia_kgm2=config.target.inertia_kgm2 * params.target_mass_scale)
+    return config.replace(target=target)
 
 
 class MissionFactory:
