@@ -67,12 +67,14 @@ from flexcapture_env.control.capture import saturation_blend
 from flexcapture_env.mission import (
     CLEARANCE_STEP_S,
     LINK_CLEARANCE_AFTER_S,
+    LINK_CLEARANCE_M,
     NOT_STABILISED,
     CaptureMission,
     Phase,
 )
 from flexcapture_env.model.target import TargetBody
 from flexcapture_env.planning import plan_capture_trajectory
+from flexcapture_env.planning._clearance_kernel import match_link_crosses_body
 from flexcapture_env.planning._reference_kernel import matched_reference
 from flexcapture_env.planning.handle_matching import HandleMatch
 from flexcapture_env.planning.inverse_kinematics import rigid_configuration, solve_ik_along_path
@@ -86,6 +88,7 @@ from flexcapture_env.planning.standoff import (
 )
 from flexcapture_env.planning.target_estimation import OnlineTracker
 from flexcapture_env.planning.trig_spline import CartesianTrigSpline
+from flexcapture_env.sim._contact_kernel import N_TGT, TGT_HALF_H, TGT_HALF_W
 
 #: the mission's failure code where no plan exists (``result().failure_code``; the env refuses such
 #: a reset instead, ``envs.task``)
@@ -416,10 +419,22 @@ class StandoffMission(CaptureMission):
 
     def _match_links_clear(self, match: HandleMatch, elbow: np.ndarray) -> bool:
         """v0's check of the last link through the match (``CaptureMission._links_clear``): the chord
-        from the matched hand reference towards the holding arm's elbow, against the predicted body."""
-        length = float(self.model.params.length_m[-1])
+        from the matched hand reference towards the holding arm's elbow, against the predicted body;
+        by its compiled twin (``_clearance_kernel``) for the compiled planner, ~0.4 ms faster."""
         t = np.arange(match.start_s, match.end_s + self.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S,
                       CLEARANCE_STEP_S)
+        if self.planner_backend != "compiled":
+            return self._match_links_clear_readable(t, match, elbow)
+        aimed = self.aimed
+        tgt = np.zeros(N_TGT)
+        tgt[TGT_HALF_W], tgt[TGT_HALF_H] = (0.5 * (a + 2.0 * LINK_CLEARANCE_M) for a in aimed.config.size_m)
+        return not match_link_crosses_body(match.packed, t, np.asarray(elbow, dtype=float),
+                                           float(self.model.params.length_m[-1]), tgt,
+                                           np.asarray(aimed.pose, dtype=float), np.asarray(aimed.velocity, dtype=float))
+
+    def _match_links_clear_readable(self, t: np.ndarray, match: HandleMatch, elbow: np.ndarray) -> bool:
+        """``_match_links_clear`` at the times t [s] by v0's readable check (the compiled twin's reference)."""
+        length = float(self.model.params.length_m[-1])
         hands = np.empty((t.size, 2))
         packed, v, a = match.packed, np.empty(2), np.empty(2)
         for k, tk in enumerate(t):  # the compiled twin of the reference (a check, ~1 us a sample)
