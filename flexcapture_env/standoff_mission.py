@@ -383,33 +383,33 @@ class StandoffMission(CaptureMission):
         chain = self._chains.get(key)
         if chain is None:
             q = rigid_configuration(self.model, plan.knot_base_poses[-1], plan.knot_joint_angles[-1])
-            chain = self._chains[key] = [(q, self._link_clear_at(q, c.t_entry_s, geometry))]
+            pose = self.model.end_effector(q)
+            chain = self._chains[key] = [(q, self._link_clear_at(pose, c.t_entry_s, geometry), pose)]
         while len(chain) <= steps and chain[-1][1] is not None:
-            q_prev = chain[-1][0]
+            q_prev, _, hand = chain[-1]
             j = len(chain)
             phi = c.phi_entry + direction * j * PHI_GRID_STEP_RAD
             t = c.t_entry_s + geometry.standoff_radius_m * j * PHI_GRID_STEP_RAD / geometry.approach_speed_m_s
             point = self.aimed.pose[:2] + t * self.aimed.velocity[:2] + geometry.standoff_radius_m * \
                 np.array([math.cos(phi), math.sin(phi)])
-            hand = self.model.end_effector(q_prev)
             try:
                 ik = solve_ik_along_path(self.model, q_prev, CartesianTrigSpline(hand[:2], point, hand[2], 1.0),
                                          _CHORD_KNOTS, mode=self.settings.plan_mode, backend=self.planner_backend,
                                          rtol=IK_RTOL, atol=IK_ATOL)
             except ValueError:
-                chain.append((q_prev, None))
+                chain.append((q_prev, None, hand))
                 break
             q = rigid_configuration(self.model, ik.base_poses[-1], ik.joint_angles[-1])
-            chain.append((q, self._link_clear_at(q, t, geometry)))
-        if len(chain) <= steps or any(elbow is None for _, elbow in chain[:steps + 1]):
+            pose = ik.end_effector[-1]  # the hand pose at q (the IK's own evaluation of it)
+            chain.append((q, self._link_clear_at(pose, t, geometry), pose))
+        if len(chain) <= steps or any(elbow is None for _, elbow, _ in chain[:steps + 1]):
             return None
         return chain[steps][1]
 
-    def _link_clear_at(self, q: np.ndarray, t: float, geometry: StandoffGeometry) -> np.ndarray | None:
-        """The elbow of the arm at q, or None where its last link comes within ``LINK_KEEP_M`` of the
-        swept disc about the predicted centre at t."""
+    def _link_clear_at(self, pose: np.ndarray, t: float, geometry: StandoffGeometry) -> np.ndarray | None:
+        """The elbow of the rigid arm whose hand is at ``pose`` (x, y, angle), or None where its last
+        link comes within ``LINK_KEEP_M`` of the swept disc about the predicted centre at t."""
         model = self.model
-        pose = model.end_effector(q)
         hand = pose[:2]
         # q is rigid (the IK's): the last link is straight along the hand angle from the elbow
         elbow = hand - float(model.params.length_m[-1]) * np.array([math.cos(pose[2]), math.sin(pose[2])])
