@@ -201,6 +201,29 @@ def _compiled_plan(config) -> None:
     mission = CaptureMission(load_config(config))
     plan_capture_trajectory(mission.model, mission.world.q, mission.capture_point, mission.plan.duration_s,
                             mode=mission.settings.plan_mode, backend="compiled")
+    _compiled_match_check(mission)
+
+
+#: the warm-up's spinning target [rad/s] and the elbow of its match check, far from the hand [m]
+_CHECK_SPIN_RAD_S, _CHECK_ELBOW_M = 0.5, (10.0, 10.0)
+
+
+def _compiled_match_check(mission) -> None:
+    """The match's last-link check of FlexCaptureTumbling-v1's planner (``_clearance_kernel``), on a
+    match of the mission's target spinning."""
+    import numpy as np
+
+    from flexcapture_env.model.target import TargetBody
+    from flexcapture_env.planning._clearance_kernel import match_link_crosses_body
+    from flexcapture_env.planning.handle_matching import HandleMatch
+    from flexcapture_env.sim._contact_kernel import N_TGT
+
+    cfg = mission.config
+    target = TargetBody(cfg.target, np.array(mission.world.target.pose, dtype=float),
+                        np.array([0.0, 0.0, _CHECK_SPIN_RAD_S]))
+    match = HandleMatch.for_arrival(target, 0.0, cfg.mission, cfg.contact.gripper_radius_m)
+    match_link_crosses_body(match.packed, np.array([match.start_s]), np.array(_CHECK_ELBOW_M), 0.1, np.zeros(N_TGT),
+                            target.pose, target.velocity)
 
 
 def _stage_env_parallel(config) -> None:

@@ -35,6 +35,7 @@ KERNEL_MODULES = (
     "flexcapture_env.model._momentum_kernel",
     "flexcapture_env.planning._ik_kernel",
     "flexcapture_env.planning._reference_kernel",
+    "flexcapture_env.planning._clearance_kernel",
     "flexcapture_env.sim._midpoint_kernel",
     "flexcapture_env.sim._contact_kernel",
     "flexcapture_env.sim._world_kernel",
