@@ -156,12 +156,19 @@ def locked_inertia_kgm2(M: np.ndarray) -> float:
 #: the round's arm: each step of the chain is one straight chord of the grid (3.5 cm at r_s = 0.4 m,
 #: 0.4 mm from the arc), its ends the IK's only knots
 _CHORD_KNOTS = np.array([0.0, 1.0])
-#: the IK's integration tolerances of v1's plans and arm chains (``solve_ik_along_path`` rtol [-],
-#: atol [rad, m]; v0's are 1e-10, 1e-12): the knots' Newton polish holds the hand to 1e-10 m whatever
-#: they are, and they move only the redundant drift between knots - over 955 chords of 150 resets the
-#: knots' joints moved at most 1.0e-10 rad from v0's tolerances', for 2.6x less wall time
+#: the IK's integration tolerances of v1's plans (``solve_ik_along_path`` rtol [-], atol [rad, m];
+#: v0's are 1e-10, 1e-12): the knots' Newton polish holds the hand to 1e-10 m whatever they are,
+#: and they move only the redundant drift between knots - over 955 chords of 150 resets the knots'
+#: joints moved at most 1.0e-10 rad from v0's tolerances', for 2.6x less wall time
 IK_RTOL = 1e-6
 IK_ATOL = 1e-9
+#: the round's arm chain's IK tolerances (``_round_clear``): the chain is a prediction for the last
+#: link's clearance check (``LINK_KEEP_M``, 2 cm), not a plan; each chord's knot polish still holds
+#: the hand to 1e-10 m, so the integration error moves only the redundant drift - over 60 chords
+#: at most 2.6e-7 rad from IK_RTOL's, for 28 rate evaluations a chord instead of 52 (a test holds
+#: the chained elbows within 0.1 mm of IK_RTOL's)
+CHAIN_IK_RTOL = 1e-3
+CHAIN_IK_ATOL = 1e-6
 
 
 def _chord_distance(a: np.ndarray, b: np.ndarray, p: np.ndarray) -> float:
@@ -395,7 +402,7 @@ class StandoffMission(CaptureMission):
             try:
                 ik = solve_ik_along_path(self.model, q_prev, CartesianTrigSpline(hand[:2], point, hand[2], 1.0),
                                          _CHORD_KNOTS, mode=self.settings.plan_mode, backend=self.planner_backend,
-                                         rtol=IK_RTOL, atol=IK_ATOL)
+                                         rtol=CHAIN_IK_RTOL, atol=CHAIN_IK_ATOL)
             except ValueError:
                 chain.append((q_prev, None, hand))
                 break

@@ -24,10 +24,11 @@ from flexcapture_env.mission import CLEARANCE_STEP_S, LINK_CLEARANCE_AFTER_S
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody, body_distance_m
 from flexcapture_env.planning import _reference_kernel
-from flexcapture_env.planning.inverse_kinematics import rigid_configuration
+from flexcapture_env.planning.inverse_kinematics import rigid_configuration, solve_ik_along_path
 from flexcapture_env.planning.standoff import HoldReference, StandoffGeometry, standoff_candidates
+from flexcapture_env.planning.trig_spline import CartesianTrigSpline
 from flexcapture_env.registration import ENV_KWARGS, TUMBLING_SPIN_RATE_RANGE_RAD_S
-from flexcapture_env.standoff_mission import StandoffMission
+from flexcapture_env.standoff_mission import IK_ATOL, IK_RTOL, StandoffMission
 
 V1 = {"config": "three_link", **ENV_KWARGS["FlexCaptureTumbling-v1"]}
 #: the KS test's size: the acceptance's 10,000 draws
@@ -99,6 +100,35 @@ def test_the_compiled_match_link_check_equals_the_readable_one() -> None:
             assert compiled == m._match_links_clear_readable(t, m.match, elbow), (phi, elbow)
             answers.add(compiled)
     assert answers == {True, False}
+
+
+def test_the_round_chain_at_its_loose_tolerance_keeps_the_plans_elbows() -> None:
+    """The round's arm chain runs its IK at ``CHAIN_IK_RTOL`` (a check's prediction); re-chained at the
+    plans' ``IK_RTOL`` from the same entries, every elbow of 20 seeded resets' chains lies within
+    0.1 mm of it (5 thousandths of the 2 cm ``LINK_KEEP_M`` the elbow is checked against)."""
+    task = v1_task()
+    rng = seeding.np_random(13)[0]
+    worst, steps = 0.0, 0
+    for _ in range(20):
+        task.reset(rng)
+        m = task.mission
+        for chain in m._chains.values():
+            q = chain[0][0]
+            for q_loose, elbow, _ in chain[1:]:
+                if elbow is None:
+                    break
+                hand = m.model.end_effector(q)
+                target = m.model.end_effector(q_loose)[:2]  # the chord's end (the hand is polished onto it)
+                ik = solve_ik_along_path(m.model, q, CartesianTrigSpline(hand[:2], target, hand[2], 1.0),
+                                         np.array([0.0, 1.0]), mode=m.settings.plan_mode, backend="compiled",
+                                         rtol=IK_RTOL, atol=IK_ATOL)
+                q = rigid_configuration(m.model, ik.base_poses[-1], ik.joint_angles[-1])
+                pose = m.model.end_effector(q)
+                tight = pose[:2] - float(m.model.params.length_m[-1]) * np.array([math.cos(pose[2]), math.sin(pose[2])])
+                worst = max(worst, float(np.hypot(*(tight - elbow))))
+                steps += 1
+    assert steps > 50, steps
+    assert worst < 1e-4, worst
 
 
 def _geometry():
