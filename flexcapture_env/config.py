@@ -326,6 +326,15 @@ def _coerce(value: Any, tp: Any, spec: FieldSpec) -> Any:
     return _coerce_scalar(value, tp, spec)
 
 
+def _coerce_field(field: dataclasses.Field, value: Any, hints: Mapping[str, Any]) -> Any:
+    """:func:`_coerce` of ``value`` for the section field ``field`` (``hints``: its class's type
+    hints), the error's path starting at the field's name."""
+    try:
+        return _coerce(value, hints[field.name], _spec(field))
+    except ConfigError as err:
+        raise err.under(field.name) from None
+
+
 def _check_keys(cls: type, data: Mapping[str, Any]) -> None:
     """Reject unknown keys (listing the valid ones) and report missing required keys."""
     valid = cls.valid_keys(data)
@@ -347,10 +356,7 @@ def _build_section(cls: type, data: Mapping[str, Any]) -> Any:
     kwargs: dict[str, Any] = {}
     for field in _schema_fields(cls):
         if field.name in data:
-            try:
-                kwargs[field.name] = _coerce(data[field.name], hints[field.name], _spec(field))
-            except ConfigError as err:
-                raise err.under(field.name) from None
+            kwargs[field.name] = _coerce_field(field, data[field.name], hints)
     return cls(**kwargs)
 
 
@@ -374,13 +380,8 @@ class Section:
     def __post_init__(self) -> None:
         hints = _type_hints(type(self))
         for field in dataclasses.fields(self):
-            if _spec(field).internal:
-                continue
-            try:
-                value = _coerce(getattr(self, field.name), hints[field.name], _spec(field))
-            except ConfigError as err:
-                raise err.under(field.name) from None
-            object.__setattr__(self, field.name, value)
+            if not _spec(field).internal:
+                object.__setattr__(self, field.name, _coerce_field(field, getattr(self, field.name), hints))
         self._check()
 
     def _check(self) -> None:
@@ -398,10 +399,7 @@ class Section:
             if field is None or not field.init:
                 raise TypeError(f"{type(self).__name__}.replace() got an unexpected field {name!r}")
             if not _spec(field).internal:
-                try:
-                    value = _coerce(value, hints[name], _spec(field))
-                except ConfigError as err:
-                    raise err.under(name) from None
+                value = _coerce_field(field, value, hints)
             object.__setattr__(new, name, value)
         new._check()
         return new
