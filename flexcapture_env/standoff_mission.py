@@ -428,10 +428,9 @@ class StandoffMission(CaptureMission):
         """v0's check of the last link through the match (``CaptureMission._links_clear``): the chord
         from the matched hand reference towards the holding arm's elbow, against the predicted body;
         by its compiled twin (``_clearance_kernel``) for the compiled planner, ~0.4 ms faster."""
-        t = np.arange(match.start_s, match.end_s + self.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S,
-                      CLEARANCE_STEP_S)
         if self.planner_backend != "compiled":
-            return self._match_links_clear_readable(t, match, elbow)
+            return self._match_links_clear_readable(match, elbow)
+        t = self._match_check_times(match)
         aimed = self.aimed
         tgt = np.zeros(N_TGT)
         tgt[TGT_HALF_W], tgt[TGT_HALF_H] = (0.5 * (a + 2.0 * LINK_CLEARANCE_M) for a in aimed.config.size_m)
@@ -439,8 +438,15 @@ class StandoffMission(CaptureMission):
                                            float(self.model.params.length_m[-1]), tgt,
                                            np.asarray(aimed.pose, dtype=float), np.asarray(aimed.velocity, dtype=float))
 
-    def _match_links_clear_readable(self, t: np.ndarray, match: HandleMatch, elbow: np.ndarray) -> bool:
-        """``_match_links_clear`` at the times t [s] by v0's readable check (the compiled twin's reference)."""
+    def _match_check_times(self, match: HandleMatch) -> np.ndarray:
+        """The times [s] of the match's last-link check: the match, the jaws' closing and
+        ``LINK_CLEARANCE_AFTER_S``, every ``CLEARANCE_STEP_S``."""
+        return np.arange(match.start_s, match.end_s + self.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S,
+                         CLEARANCE_STEP_S)
+
+    def _match_links_clear_readable(self, match: HandleMatch, elbow: np.ndarray) -> bool:
+        """``_match_links_clear`` by v0's readable check (the compiled twin's reference)."""
+        t = self._match_check_times(match)
         length = float(self.model.params.length_m[-1])
         hands = np.empty((t.size, 2))
         packed, v, a = match.packed, np.empty(2), np.empty(2)

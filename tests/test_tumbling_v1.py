@@ -20,7 +20,6 @@ from test_batched_core import CHAOTIC_REL_TOL, _assert_pairs, _episode_pair
 from flexcapture_env.config import load_config
 from flexcapture_env.envs.randomization import sample_parameters
 from flexcapture_env.envs.task import CaptureTask, EnvOptions
-from flexcapture_env.mission import CLEARANCE_STEP_S, LINK_CLEARANCE_AFTER_S
 from flexcapture_env.model.robot import FlexibleSpaceRobot
 from flexcapture_env.model.target import TargetBody, body_distance_m
 from flexcapture_env.planning import _reference_kernel
@@ -90,14 +89,12 @@ def test_the_compiled_match_link_check_equals_the_readable_one() -> None:
         m = task.mission
         if m.hold is None:
             continue
-        t = np.arange(m.match.start_s, m.match.end_s + m.config.capture.closing_time_s + LINK_CLEARANCE_AFTER_S,
-                      CLEARANCE_STEP_S)
         hand = m.hold.evaluate(m.match.start_s)[0]
         reach = 1.5 * float(m.model.params.length_m[-1])
         for phi in np.linspace(0.0, 2.0 * math.pi, 24, endpoint=False):
             elbow = hand + reach * np.array([math.cos(phi), math.sin(phi)])
             compiled = m._match_links_clear(m.match, elbow)
-            assert compiled == m._match_links_clear_readable(t, m.match, elbow), (phi, elbow)
+            assert compiled == m._match_links_clear_readable(m.match, elbow), (phi, elbow)
             answers.add(compiled)
     assert answers == {True, False}
 
